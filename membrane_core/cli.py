@@ -27,10 +27,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a case-file key by its dotted path (repeatable)")
     s.add_argument("--json", metavar="PATH", help="write the result as JSON ('-' for stdout)")
     s.add_argument("--vtu", metavar="PATH", help="write the loaded mesh for ParaView")
-    s.add_argument("--plot", metavar="PATH", help="write a PNG of the loaded surface")
+    s.add_argument("--plot", metavar="PATH",
+                   help="write a figure (.png/.pdf/.svg): pressure map, principal stresses, loaded vs unloaded shape")
     sub.add_parser("sweep", add_help=False,
                    help="one solve per grid point: sweep CASE --set KEY=START:STOP:STEP ... --csv PATH "
-                        "[--workers N | --scheduler ADDRESS] [--resume] [--vpp PATH] (docs/sweep.md)")
+                        "[--workers N | --scheduler ADDRESS] [--resume] [--vpp PATH] [--plot PATH] [--vtu-dir DIR] "
+                        "(docs/sweep.md)")
     b = sub.add_parser("build-fmu", help="build and validate MembraneWing.fmu (same as python build_fmu.py)")
     b.add_argument("case", nargs="?", default="mainsail", help="case file or built-in case (default: mainsail)")
     b.add_argument("-o", "--output", default="dist/MembraneWing.fmu", help="FMU path")
@@ -95,7 +97,10 @@ def _solve(args) -> int:
     if args.plot:
         from .plots import plot_result
 
-        plot_result(result, args.plot)
+        try:
+            plot_result(result, args.plot)
+        except ValueError as exc:
+            raise CaseError(f"--plot: {exc}") from None
     if args.json != "-":
         _summary(data)
         for what in ("vtu", "plot"):

@@ -268,39 +268,15 @@ def plot_fig6(d: dict, path: Path) -> Path:
 
 
 def plot_fig7(r, path: Path, title: str) -> Path:
-    """Principal-stress glyphs in the planform (x-y) view: a segment per positive principal
-    stress, length proportional to it, along its direction (projected on x-y)."""
-    plt = _plt()
-    from matplotlib.collections import LineCollection
+    """Principal-stress glyphs in the planform (x-y) view (membrane_core.plots)."""
+    from .plots import draw_stress_glyphs
 
-    mesh, x = r.mesh, r.nodes
-    sig, dirs, state = r.fields["principal_stress"], r.fields["principal_direction"], r.fields["state"]
-    cen = x[mesh.triangles].mean(axis=1)
-    h = np.sqrt(2.0 * mesh.areas.mean())
-    scale = 0.9 * h / max(float(sig.max()), 1e-30)
-    colour = {0: "k", 1: "r", 2: "b"}
+    plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 6))
-    ax.triplot(x[:, 0], x[:, 1], mesh.triangles, color="0.85", lw=0.5)
-    for st, label in ((0, "taut"), (1, "wrinkled"), (2, "slack")):
-        segs = []
-        for e in np.flatnonzero(state == st):
-            for k in range(2):
-                if sig[e, k] > 0:
-                    d = dirs[e, k, :2] * 0.5 * scale * sig[e, k]
-                    segs.append([cen[e, :2] - d, cen[e, :2] + d])
-        if segs:
-            ax.add_collection(LineCollection(segs, colors=colour[st], lw=1.4, label=f"{label} ({np.sum(state == st)})"))
-        elif np.any(state == st):
-            ax.plot(cen[state == st, 0], cen[state == st, 1], "o", color=colour[st], ms=4,
-                    label=f"{label} ({np.sum(state == st)})")
-    if np.any(state == 2):
-        ax.plot(cen[state == 2, 0], cen[state == 2, 1], "o", mfc="none", color="b", ms=5)
-    ax.plot([], [], " ", label=f"scale: {h:.3f} m = {sig.max():.0f} N/m")
-    ax.set_aspect("equal")
+    draw_stress_glyphs(ax, r, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     ax.set_xlabel("x (downstream) [m]")
     ax.set_ylabel("y (spanwise) [m]")
     ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper left")
     return _save(fig, path)
 
 

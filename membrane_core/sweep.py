@@ -209,14 +209,19 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None):
+def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None,
+                vtu: bool = False):
     """Solve one grid point. ``prev`` is the return value of the previous point of the
-    same chain (None at the start of a chain). Returns ``(index, row, warm)`` where row is
-    the CSV cells of the point and warm the node positions to start the next point from
-    (the last converged shape of the chain, or None). Never raises for a failing point."""
+    same chain (None at the start of a chain). Returns ``(index, row, warm, vtu_bytes)``
+    where row is the CSV cells of the point, warm the node positions to start the next
+    point from (the last converged shape of the chain, or None) and vtu_bytes the point's
+    VTU file when ``vtu`` is set and the solve produced a shape (else None; the bytes travel
+    back to the client, so a remote worker needs no shared folder). Never raises for a
+    failing point."""
     from .analysis import solve
 
     warm = None if point.start or prev is None else prev[2]
+    vtu_bytes = None
     row = {k: _cell(v) for k, v in zip(keys, point.values)}
     items = list(overrides) + [_override(k, v) for k, v in zip(keys, point.values)]
     try:
@@ -230,11 +235,47 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
         row["reason"] = _cell(data.get("reason") or "")
         if result.status == "converged":
             warm = result.nodes
+        if vtu:
+            vtu_bytes = _vtu_bytes(result)
     except USER_ERRORS as exc:
         row["status"], row["reason"] = "invalid", _one_line(exc)
     except Exception as exc:  # noqa: BLE001 - a failing point is recorded, the sweep goes on
         row["status"], row["reason"] = "error", f"{type(exc).__name__}: {_one_line(exc)}"
-    return point.index, row, warm
+    return point.index, row, warm, vtu_bytes
+
+
+def _vtu_bytes(result) -> bytes:
+    import tempfile
+
+    from .export import write_result_vtu
+
+    with tempfile.TemporaryDirectory(prefix="membrane-sweep-") as tmp:
+        f = Path(tmp) / "point.vtu"
+        write_result_vtu(f, result)
+        return f.read_bytes()
+
+
+def vtu_name(index: int) -> str:
+    """File name of grid point ``index`` (0-based, the CSV's data-row order) in --vtu-dir."""
+    return f"point_{index:05d}.vtu"
+
+
+def write_pvd(vtu_dir: Path, points: Sequence[Point], keys: Sequence[str]) -> Path | None:
+    """A ParaView collection (sweep.pvd) of the points' VTU files present in ``vtu_dir``,
+    one "timestep" per grid point (its index), so ParaView's time slider steps through the
+    sweep. Returns its path, or None when there is no file."""
+    lines = []
+    for p in points:
+        if (vtu_dir / vtu_name(p.index)).is_file():
+            what = ", ".join(f"{k}={_cell(v)}" for k, v in zip(keys, p.values))
+            lines.append(f'    <DataSet timestep="{p.index}" part="0" file="{vtu_name(p.index)}"/>'
+                         f'  <!-- {what.replace("--", "- -")} -->')
+    if not lines:
+        return None
+    path = vtu_dir / "sweep.pvd"
+    path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                    + "\n".join(lines) + "\n  </Collection>\n</VTKFile>\n")
+    return path
 
 
 # ----------------------------------------------------------------------------- CSV
@@ -385,7 +426,8 @@ def _validate(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence])
 
 def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLike, *,
               overrides: Sequence[str] = (), workers: int | None = None, scheduler: str | None = None,
-              resume: bool = False, progress=None, segment: int | None = None) -> Path:
+              resume: bool = False, progress=None, segment: int | None = None,
+              vtu_dir: str | os.PathLike | None = None) -> Path:
     """Solve every point of ``grid`` ({dotted key: values}, e.g. from parse_grid) for
     ``case`` (a case file or built-in name) with fixed ``overrides`` ("KEY=VALUE"), writing
     one CSV row per point to ``csv_path`` (see docs/sweep.md). ``workers`` starts a
@@ -394,7 +436,9 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
     neither solves in this process. ``resume`` keeps the rows already in the CSV.
     ``progress``: None = a bar on stderr when it is a TTY, True/False to force, or a
     callable(done, total, row). ``segment`` cuts each line into warm-start chains of at
-    most that many points (more parallelism for few long lines). Returns the CSV path.
+    most that many points (more parallelism for few long lines). ``vtu_dir``: also write a
+    VTU file per solved point there (point_NNNNN.vtu, NNNNN = the row's grid index) and a
+    ParaView collection sweep.pvd. Returns the CSV path.
     Raises CaseError on bad input; KeyboardInterrupt leaves the rows written so far."""
     if workers is not None and scheduler is not None:
         raise CaseError("sweep: give either workers or scheduler, not both")
@@ -423,6 +467,15 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
                 raise CaseError(f"--resume: {path} has a point ({vals}) that is not in this grid; use another --csv")
     elif not resume and path.exists() and path.is_dir():
         raise CaseError(f"--csv {path}: is a directory")
+    vtu_path = None
+    if vtu_dir is not None:
+        vtu_path = Path(vtu_dir)
+        try:
+            vtu_path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CaseError(f"--vtu-dir {vtu_path}: cannot create it ({exc.strerror or exc})") from None
+        if not os.access(vtu_path, os.W_OK):
+            raise CaseError(f"--vtu-dir {vtu_path}: not writable")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         sink = _CsvSink(path, keys, done_rows)
@@ -457,16 +510,19 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
     line_of = {p.index: p.line for p in points}
     bar = _Progress(len(points), len(done), progress)
     try:
-        emit = _make_emit(sink, done, bar, warm_store, line_of)
+        emit = _make_emit(sink, done, bar, warm_store, line_of, vtu_path)
+        want_vtu = vtu_path is not None
         if workers is None and scheduler is None:
             for chain, prev in todo:
                 for p in chain:
-                    prev = solve_point(case, overrides, keys, p, prev)
+                    prev = solve_point(case, overrides, keys, p, prev, want_vtu)
                     emit(prev)
         else:
-            _run_dask(case, overrides, keys, todo, emit, workers, scheduler)
+            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu)
         sink.finish(order)
         warm_store.clear()
+        if vtu_path is not None:
+            write_pvd(vtu_path, points, keys)
     finally:
         sink.close()
         bar.close()
@@ -511,18 +567,23 @@ class _WarmStore:
                 pass
 
 
-def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore, line_of) -> Callable:
+def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore, line_of,
+               vtu_dir: Path | None) -> Callable:
     def emit(result) -> None:
-        index, row, warm = result
+        index, row, warm, vtu_bytes = result
         if index not in done:
             done.add(index)
+            if vtu_dir is not None and vtu_bytes is not None:
+                tmp = vtu_dir / (vtu_name(index) + ".tmp")
+                tmp.write_bytes(vtu_bytes)
+                os.replace(tmp, vtu_dir / vtu_name(index))
             sink.add(row)
             bar.step(row)
         warm_store.save(line_of[index], index, warm)
     return emit
 
 
-def _run_dask(case, overrides, keys, todo, emit, workers, scheduler) -> None:
+def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False) -> None:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -552,7 +613,7 @@ def _run_dask(case, overrides, keys, todo, emit, workers, scheduler) -> None:
     try:
         for chain, prev in todo:
             for p in chain:
-                prev = client.submit(solve_point, case, list(overrides), keys, p, prev, pure=False,
+                prev = client.submit(solve_point, case, list(overrides), keys, p, prev, want_vtu, pure=False,
                                      key=f"membrane-sweep-{token}-{p.index}")
                 futures.append(prev)
         for fut in as_completed(futures):
@@ -648,6 +709,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="cut each line of the last axis into warm-start chains of at most K points")
     p.add_argument("--resume", action="store_true", help="keep the rows already in the CSV and solve the rest")
     p.add_argument("--vpp", metavar="PATH", help="also write a sail-force table for a VPP (boat frame)")
+    p.add_argument("--plot", metavar="PATH",
+                   help="also draw lift curves and polars (.png/.pdf/.svg), one line per series")
+    p.add_argument("--vtu-dir", metavar="DIR", help="also write one VTU per point and sweep.pvd for ParaView")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
     return p
 
@@ -670,11 +734,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise CaseError(f"--segment {args.segment}: must be at least 1")
         if args.vpp:
             check_vpp(args.case, fixed, grid)
+        if args.plot:
+            _check_plot_path(args.plot)
         path = run_sweep(args.case, grid, args.csv, overrides=fixed, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume,
-                         progress=False if args.no_progress else None, segment=args.segment)
+                         progress=False if args.no_progress else None, segment=args.segment,
+                         vtu_dir=args.vtu_dir)
         if args.vpp:
             write_vpp_table(path, args.vpp, args.case, fixed, list(grid))
+        if args.plot:
+            from .plots import plot_sweep
+
+            try:
+                plot_sweep(path, args.plot)
+            except ValueError as exc:
+                raise CaseError(f"--plot: {exc}") from None
     except USER_ERRORS as exc:
         print(f"membrane-wing: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -687,7 +761,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{len(rows)} points -> {path}" + (f" ({bad} not converged)" if bad else ""))
     if args.vpp:
         print(f"VPP table -> {args.vpp}")
+    if args.plot:
+        print(f"plot -> {args.plot}")
+    if args.vtu_dir:
+        print(f"VTU files -> {args.vtu_dir}/point_*.vtu, {args.vtu_dir}/sweep.pvd")
     return 0
+
+
+def _check_plot_path(plot: str) -> None:
+    """Fail before solving (not after an hour of sweep) on a plot path that cannot work."""
+    p = Path(plot)
+    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise CaseError(f"--plot {p}: give a .png, .pdf or .svg file")
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise CaseError("--plot needs matplotlib: pip install 'membrane-wing[plot]'") from None
+    if p.parent != Path("") and not p.parent.is_dir():
+        raise CaseError(f"--plot {p}: folder {p.parent} does not exist (create it first)")
 
 
 if __name__ == "__main__":  # pragma: no cover
