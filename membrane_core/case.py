@@ -177,7 +177,26 @@ def load_case(case: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
         raise CaseError(f"{source}: not valid TOML ({exc})") from None
     for item in overrides:
         apply_override(data, item, source)
+        _replace_stiffness(data, item)
     return parse_case(data, source=source, base_dir=base)
+
+
+# one membrane stiffness at a time: Ed (N/m), E with thickness, or the aeroelastic number
+_STIFFNESS_KEYS = {"Ed": ("E", "thickness", "aeroelastic_number"), "E": ("Ed", "aeroelastic_number"),
+                   "aeroelastic_number": ("Ed", "E", "thickness")}
+
+
+def _replace_stiffness(data: dict, item: str) -> None:
+    """An override of one way of giving the stiffness replaces the case's other ways, so
+    `--set material.aeroelastic_number=300` on a case that gives Ed sweeps AE instead of
+    being silently outranked by Ed."""
+    key = item.split("=", 1)[0].strip()
+    parts = key.split(".")
+    if len(parts) == 2 and parts[0] == "material" and parts[1] in _STIFFNESS_KEYS:
+        mat = data.get("material")
+        if isinstance(mat, dict):
+            for other in _STIFFNESS_KEYS[parts[1]]:
+                mat.pop(other, None)
 
 
 def _read(case: str | Path) -> tuple[str, str, Path]:
@@ -389,6 +408,10 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
             raise CaseError(f"{source}: [material.orthotropic] needs {', '.join(missing)}")
     if mat_t.get("thickness") is not None and mat_t["thickness"] <= 0:
         raise CaseError(f"{source}: [material] thickness = {mat_t['thickness']} must be positive")
+    given = [k for k in ("Ed", "E", "aeroelastic_number") if mat_t.get(k) is not None]
+    if len(given) > 1:
+        raise CaseError(f"{source}: [material] gives {' and '.join(given)}; give one stiffness: Ed (N/m), "
+                        f"E with thickness, or aeroelastic_number")
     material = MaterialSpec(**mat_t)
 
     restraints = tuple(_array_entry(data, "restraint", i, e, source, RestraintSpec)

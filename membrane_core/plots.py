@@ -200,13 +200,20 @@ SWEEP_QUANTITIES = {
     "side": "side force [N]",
     "heel_moment": "heeling moment [N.m]",
 }
-_KEY_UNITS = {"deg": "deg", "aws": "m/s", "speed": "m/s", "dx": "m", "dy": "m", "dz": "m",
-              "Ed": "N/m", "rho": "kg/m3", "displacement": "m"}
+_KEY_UNITS = {"deg": "deg", "aws": "m/s", "tws": "m/s", "speed": "m/s", "boat_speed": "m/s",
+              "reference_height": "m", "Ed": "N/m", "E": "Pa", "thickness": "m", "EA": "N", "rho": "kg/m3",
+              "prestress": "N/m", "pressure": "Pa"}
 
 
 def key_label(key: str) -> str:
     """'flow.awa_deg' -> 'flow.awa_deg [deg]' (the unit from the key's name when known)."""
-    last = key.rsplit(".", 1)[-1]
+    parts = key.split(".")
+    last = parts[-1]
+    if last.isdigit() and len(parts) > 1:       # a vector component: restraint.3.displacement.2
+        if parts[-2] in ("displacement", "force") and int(last) < 3:
+            unit = "m" if parts[-2] == "displacement" else "N"
+            return f"{key} ({'xyz'[int(last)]}) [{unit}]"
+        last = parts[-2]
     for token, unit in _KEY_UNITS.items():
         if last == token or last.endswith("_" + token):
             return f"{key} [{unit}]"

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,3 +153,28 @@ def test_structure_errors_are_one_line(tmp_path, capsys):
     case.write_text(CLAMPED_SQUARE.replace('type = "fixed"', 'type = "slide_plane"\nnormal = [0, 0, 1]'))
     rc, _, err = run(["solve", str(case)], capsys)
     assert rc == 2 and err.count("\n") == 1 and "rigid-body mode" in err
+
+
+def test_an_aeroelastic_number_override_replaces_the_case_stiffness():
+    """hang-glider.toml gives Ed; --set material.aeroelastic_number must win (it used to be
+    silently outranked by Ed), and Ed = AE q c follows from it."""
+    from membrane_core.analysis import solve
+
+    ae = 300.0
+    r = solve(load_case("hang-glider", [f"material.aeroelastic_number={ae}"]))
+    assert r.aeroelastic_number == pytest.approx(ae, rel=1e-12)
+    r2 = solve(load_case("hang-glider", [f"material.Ed={ae * r.dynamic_pressure * r.reference_chord}"]))
+    assert r2.CL == pytest.approx(r.CL, rel=1e-9)
+    # and the other way round: Ed on a case that gives the aeroelastic number
+    c = load_case("triangular-sail", ["material.Ed=5e4"])
+    assert c.material.Ed == 5e4 and c.material.aeroelastic_number is None
+
+
+def test_two_stiffnesses_in_one_file_are_refused(tmp_path):
+    from membrane_core.case import CaseError
+
+    text = (Path(__file__).resolve().parents[1] / "membrane_core" / "cases" / "hang-glider.toml").read_text()
+    f = tmp_path / "both.toml"
+    f.write_text(text.replace("Ed = 5.0e5", "Ed = 5.0e5\naeroelastic_number = 300"))
+    with pytest.raises(CaseError, match="both.toml.*Ed and aeroelastic_number"):
+        load_case(f)

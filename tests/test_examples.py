@@ -1,0 +1,34 @@
+"""The user-guide examples (docs/guide.md) run as a user runs them - a fresh Python
+process per script - and their own checks pass (each exits non-zero on a failed check);
+the plots they write are PNGs with content."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("matplotlib")
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("script, outputs, words", [
+    ("trim_study.py", ["trim_study.png", "trim_sail.png", "trim_study.csv"], "clew dz"),
+    ("vpp_polar.py", ["vpp_polar.png", "vpp_table.csv", "vpp_sweep.csv"], "AWS  AWA"),
+    ("hang_glider_ae.py", ["hang_glider_ae.png", "hang_glider_ae.csv"], "lift loss ratio per decade"),
+])
+def test_guide_example_runs_and_passes_its_checks(script, outputs, words, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--out", str(tmp_path)],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    assert words in p.stdout and "check failed" not in p.stdout + p.stderr
+    for name in outputs:
+        f = tmp_path / name
+        assert f.is_file() and f.stat().st_size > 1000, name
+        if name.endswith(".png"):
+            assert f.read_bytes()[:8] == PNG
