@@ -43,12 +43,12 @@ def check(ok: bool, what: str) -> None:
         raise SystemExit(f"hang_glider_ae: check failed: {what}")
 
 
-def rigid_cl(alpha: float, out: Path) -> float:
-    path = out / f"rigid_{alpha:g}.json"
-    with contextlib.redirect_stdout(io.StringIO()):         # the solve's summary table
-        rc = cli.main(["solve", "hang-glider", "--rigid", "--set", f"flow.alpha_deg={alpha:g}", "--json", str(path)])
+def rigid_cl(alpha: float) -> float:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):              # --json - writes the result object to stdout
+        rc = cli.main(["solve", "hang-glider", "--rigid", "--set", f"flow.alpha_deg={alpha:g}", "--json", "-"])
     check(rc == 0, f"rigid solve at alpha {alpha} exited with {rc}")
-    return float(json.loads(path.read_text())["CL"])
+    return float(json.loads(buf.getvalue())["CL"])
 
 
 def run(out: Path) -> dict:
@@ -63,7 +63,7 @@ def run(out: Path) -> dict:
     cl = np.array([float(r["CL"]) for r in rows]).reshape(len(AE), len(ALPHA))
     ae_out = np.array([float(r["aeroelastic_number"]) for r in rows]).reshape(len(AE), len(ALPHA))
     check(np.allclose(ae_out, np.array(AE)[:, None], rtol=1e-9), f"the solves ran at the swept AE: {ae_out[:, 0]}")
-    rigid = np.array([rigid_cl(a, out) for a in ALPHA])
+    rigid = np.array([rigid_cl(a) for a in ALPHA])
     print(f"{'alpha':>6} " + " ".join(f"{'AE ' + format(a, 'g'):>10}" for a in AE) + f" {'rigid':>10}")
     for j, a in enumerate(ALPHA):
         print(f"{a:6.1f} " + " ".join(f"{cl[i, j]:10.4f}" for i in range(len(AE))) + f" {rigid[j]:10.4f}")

@@ -141,16 +141,19 @@ def build_aeroelastic(case: Case, mesh=None) -> tuple[AeroelasticModel, object]:
     return model, mesh
 
 
-def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None) -> Result:
+def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
+          warm_iterations: int | None = None) -> Result:
     """Solve a case: rigid=True freezes the shape (pure aerodynamics); a case with
     [aero] enabled = false is a structure-only solve under [load] pressure; otherwise the
-    coupled aeroelastic solve (warm-started from node positions x0 when given)."""
+    coupled aeroelastic solve (warm-started from node positions x0 when given, with at
+    most `warm_iterations` Newton iterations before a fresh start; default: the case's
+    max_iterations)."""
     if rigid:
         return solve_rigid(case)
     if not case.aero.enabled:
         return solve_structure_case(case, x0)
     model, mesh = build_aeroelastic(case)
-    out: CoupledResult = solve_coupled(model, x0)
+    out: CoupledResult = solve_coupled(model, x0, warm_iterations=warm_iterations)
     sr = out.structure
     ed = float(np.mean(model.structure.material.Ed)) if hasattr(model.structure.material, "Ed") else None
     area, chord = reference_values(case, mesh)

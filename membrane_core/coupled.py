@@ -305,24 +305,42 @@ def tension_start(model: AeroelasticModel, lam: float, cache: _InfluenceCache) -
 
 
 def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load_steps: int | None = None,
-                  max_halvings: int = 6) -> CoupledResult:
-    """Aeroelastic equilibrium. x0: warm start (n, 3) m (default: the unloaded shape with a
-    load ramp of `solver.load_steps`, or 1 step from a warm start). Never raises for
+                  max_halvings: int = 6, warm_iterations: int | None = None) -> CoupledResult:
+    """Aeroelastic equilibrium. Starts tried in turn: x0 (n, 3) m, a warm start, given
+    `warm_iterations` Newton iterations at the full load (default `solver.max_iterations`);
+    then a tensioned-membrane guess at the full load; then a load ramp of `load_steps`
+    (default `solver.load_steps`) from the unloaded shape. Never raises for
     non-convergence: the result's status and reason say what happened."""
     st = model.structure
     rmap = st.restraints
     x_ref = st.mesh.nodes
     cache = _InfluenceCache()
-    warm = x0 is not None
-    q = np.zeros(rmap.n_dof) if not warm else rmap.T.T @ (np.asarray(x0, float) - x_ref - rmap.prescribed).ravel()
-    steps = load_steps or (1 if warm else max(1, st.load_steps))
-    lam, dlam = (1.0, 1.0) if warm else (0.0, 1.0 / steps)
-    if not warm:
-        # try the whole load at once from a tensioned-membrane guess; the ramp from flat
-        # with pseudo-transient regularisation below is the fallback
-        q_guess = tension_start(model, 1.0, cache)
-        if np.any(q_guess):
-            warm, lam, dlam, q = True, 1.0, 1.0, q_guess
+    # starting points, tried in turn at the full load: the given shape x0 (a neighbour's
+    # solution; a sweep limits its budget, since a neighbour in another regime - a luffing
+    # sail next to a drawing one - can cost more than a fresh start), then a tensioned-
+    # membrane guess; the ramp from flat with pseudo-transient regularisation is the last resort
+    starts: list[tuple[str, object, int]] = []
+    if x0 is not None:
+        q_x0 = rmap.T.T @ (np.asarray(x0, float) - x_ref - rmap.prescribed).ravel()
+        starts.append(("warm start", q_x0, min(st.max_iterations, warm_iterations or st.max_iterations)))
+    starts.append(("tensioned-membrane guess", None, st.max_iterations))
+
+    def next_start():
+        while starts:
+            label, q_start, budget = starts.pop(0)
+            if q_start is None:
+                q_start = tension_start(model, 1.0, cache)
+                if not np.any(q_start):
+                    continue
+            return label, q_start, budget
+        return None
+
+    steps = load_steps or max(1, st.load_steps)
+    warm, lam, dlam, q, budget, label = False, 0.0, 1.0 / steps, np.zeros(rmap.n_dof), st.max_iterations, ""
+    start = next_start()
+    if start is not None:
+        label, q, budget = start
+        warm, lam, dlam = True, 1.0, 1.0
     namer = mode_namer(st)
     history: list[float] = []
     notes: list[str] = []
@@ -333,7 +351,8 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     res = None
     while True:
         target = lam if warm and done_steps == 0 else min(1.0, lam + dlam)
-        res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance, max_iter=st.max_iterations,
+        res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance,
+                     max_iter=budget if warm and done_steps == 0 else st.max_iterations,
                      line_search=st.line_search, regularization=regularization, mode_namer=namer)
         iterations += res.iterations
         history.extend(res.residual_history if not history else res.residual_history[1:])
@@ -343,12 +362,17 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
             if lam >= 1.0:
                 break
             continue
-        notes.append(f"load factor {target:.4g}: {res.reason}")
+        notes.append(f"load factor {target:.4g}: {res.reason}" if not (warm and done_steps == 0)
+                     else f"{label}: {res.reason}")
         if warm and done_steps == 0:
-            # the warm start failed: fall back to a ramp from the unloaded shape
-            warm, lam, dlam = False, 0.0, 1.0 / max(2, st.load_steps)
-            q = np.zeros(rmap.n_dof)
-            regularization = DEFAULT_REGULARIZATION
+            # this start failed: the next one, else a ramp from the unloaded shape
+            start = next_start()
+            if start is not None:
+                label, q, budget = start
+            else:
+                warm, lam, dlam = False, 0.0, 1.0 / max(2, st.load_steps)
+                q = np.zeros(rmap.n_dof)
+                regularization = DEFAULT_REGULARIZATION
             continue
         if halvings >= max_halvings:
             break

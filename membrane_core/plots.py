@@ -151,15 +151,15 @@ def draw_stress_glyphs(ax, result: Result, e1: np.ndarray, e2: np.ndarray) -> bo
 
 def draw_shape_edge_on(ax, result: Result, e1: np.ndarray, e2: np.ndarray, n: np.ndarray) -> None:
     """The loaded (blue) and unloaded (grey) meshes seen along e2 (down the mast of a sail,
-    along the span of a wing), true scale: the camber and twist of every section at once."""
+    along the span of a wing): the camber and twist of every section at once. The normal
+    axis is stretched to fill the panel (its label says so)."""
     mesh = result.mesh
     for nodes, style, label in ((result.nodes, dict(color="tab:blue", lw=0.4), "loaded"),
                                 (mesh.nodes, dict(color="0.35", lw=1.0, ls="--"), "unloaded")):
         ax.triplot(nodes @ e1, nodes @ n, mesh.triangles, **style)
         ax.plot([], [], label=label, **style)
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(_axis_label(e1))
-    ax.set_ylabel("along the mean normal " + _axis_label(n).replace("along ", ""))
+    ax.set_ylabel("along the mean normal " + _axis_label(n).replace("along ", "") + ", stretched")
     ax.legend(fontsize=8, loc="best")
     seen = _axis_label(e2).replace(" [m]", "").replace("along ", "")
     ax.set_title(f"shape, edge-on (seen along {seen})\nmax displacement {result.max_displacement:.3g} m")

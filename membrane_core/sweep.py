@@ -20,6 +20,7 @@ import argparse
 import csv
 import io
 import itertools
+import json
 import math
 import os
 import sys
@@ -36,6 +37,8 @@ from .structure import StructureError
 USER_ERRORS = (CaseError, MeshError, StructureError)
 MAX_POINTS = 1_000_000
 STATUS_COLUMNS = ("status", "reason")
+#: Newton iterations a point's predicted start gets before its solve starts afresh
+WARM_START_ITERATIONS = 20
 _AXES = ("x", "y", "z")
 
 __all__ = ["parse_grid", "run_sweep", "grid_points", "read_csv", "write_vpp_table", "main"]
@@ -213,28 +216,34 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
                 vtu: bool = False):
     """Solve one grid point. ``prev`` is the return value of the previous point of the
     same chain (None at the start of a chain). Returns ``(index, row, warm, vtu_bytes)``
-    where row is the CSV cells of the point, warm the node positions to start the next
-    point from (the last converged shape of the chain, or None) and vtu_bytes the point's
-    VTU file when ``vtu`` is set and the solve produced a shape (else None; the bytes travel
-    back to the client, so a remote worker needs no shared folder). Never raises for a
-    failing point."""
+    where row is the CSV cells of the point, warm the chain's last (up to) two converged
+    shapes as ((last-axis value, node positions), ...) to start the next point from, and
+    vtu_bytes the point's VTU file when ``vtu`` is set and the solve produced a shape (else
+    None; the bytes travel back to the client, so a remote worker needs no shared folder).
+    Never raises for a failing point."""
+    from threadpoolctl import threadpool_limits
+
     from .analysis import solve
 
-    warm = None if point.start or prev is None else prev[2]
+    warm = () if point.start or prev is None else tuple(prev[2] or ())
     vtu_bytes = None
     row = {k: _cell(v) for k, v in zip(keys, point.values)}
     items = list(overrides) + [_override(k, v) for k, v in zip(keys, point.values)]
     try:
         c = load_case(case, items)
-        if warm is not None and warm.shape != (build_mesh(c).n_nodes, 3):
-            warm = None     # a swept mesh key: the neighbour's shape does not fit
-        result = solve(c, x0=warm)
+        n = build_mesh(c).n_nodes
+        if any(x.shape != (n, 3) for _, x in warm):
+            warm = ()       # a swept mesh key: the neighbours' shapes do not fit
+        # one BLAS thread per solve wherever it runs: dask workers start with one, and the
+        # same thread count gives the same rounding, so every backend writes the same bytes
+        with threadpool_limits(limits=1, user_api="blas"):
+            result = solve(c, x0=predict(warm, point.values[-1]), warm_iterations=WARM_START_ITERATIONS)
         data = result.to_json()
         row.update(flatten_result(data))
         row["status"] = data.get("status") or ""
         row["reason"] = _cell(data.get("reason") or "")
         if result.status == "converged":
-            warm = result.nodes
+            warm = (warm + ((point.values[-1], result.nodes),))[-2:]
         if vtu:
             vtu_bytes = _vtu_bytes(result)
     except USER_ERRORS as exc:
@@ -242,6 +251,25 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
     except Exception as exc:  # noqa: BLE001 - a failing point is recorded, the sweep goes on
         row["status"], row["reason"] = "error", f"{type(exc).__name__}: {_one_line(exc)}"
     return point.index, row, warm, vtu_bytes
+
+
+def predict(warm: Sequence[tuple[Any, Any]], value: Any):
+    """The starting shape for the point at last-axis ``value`` from the chain's last two
+    converged points ((v0, x0), (v1, x1)): the secant (linear) extrapolation
+    x1 + (x1 - x0)(v - v1)/(v1 - v0) along the sweep; the last shape alone when there is
+    one, or the values are not numbers; None (a fresh start) when there is none. On the
+    mainsail's AWA sweeps the secant start needs 5-13 Newton iterations where the
+    neighbour's shape needs 12-52 (docs/benchmarks.md)."""
+    if not warm:
+        return None
+    v1, x1 = warm[-1]
+    if len(warm) < 2:
+        return x1
+    v0, x0 = warm[-2]
+    nums = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (v0, v1, value))
+    if not nums or v1 == v0:
+        return x1
+    return x1 + (x1 - x0) * ((float(value) - float(v1)) / (float(v1) - float(v0)))
 
 
 def _vtu_bytes(result) -> bytes:
@@ -542,8 +570,10 @@ class _WarmStore:
 
         self.dir.mkdir(exist_ok=True)
         tmp = self.dir / f"{line}.tmp.npz"
-        np.savez(tmp, index=np.int64(index), has=np.bool_(warm is not None),
-                 warm=np.zeros((0, 3)) if warm is None else np.asarray(warm, dtype=float))
+        warm = tuple(warm or ())
+        np.savez(tmp, index=np.int64(index),
+                 values=np.array([json.dumps(v) for v, _ in warm], dtype=str),
+                 shapes=np.array([np.asarray(x, dtype=float) for _, x in warm]) if warm else np.zeros((0, 0, 3)))
         os.replace(tmp, self.dir / f"{line}.npz")
 
     def load(self, line: int):
@@ -552,7 +582,8 @@ class _WarmStore:
         f = self.dir / f"{line}.npz"
         try:
             with np.load(f) as z:
-                return int(z["index"]), None, (z["warm"].copy() if bool(z["has"]) else None)
+                warm = tuple((json.loads(str(v)), x.copy()) for v, x in zip(z["values"], z["shapes"]))
+                return int(z["index"]), None, warm
         except (OSError, KeyError, ValueError):
             return None
 

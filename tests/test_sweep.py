@@ -279,3 +279,36 @@ def test_vpp_table_from_a_boat_sweep(tmp_path):
     f_heel = 300 * math.cos(h) + 50 * math.sin(h)
     assert float(x["CH"]) == pytest.approx(f_heel / qa)
     assert float(x["heel_arm"]) == pytest.approx(1800 / f_heel) and float(x["ce_height"]) == 6
+
+
+def test_predict_is_the_secant_along_the_last_axis():
+    import numpy as np
+
+    from membrane_core.sweep import predict
+
+    x0, x1 = np.zeros((3, 3)), np.ones((3, 3))
+    assert predict((), 5.0) is None
+    assert predict(((4.0, x1),), 5.0) is x1
+    assert np.array_equal(predict(((2.0, x0), (4.0, x1)), 5.0), 1.5 * x1)        # linear in v
+    assert predict((("none", x0), ("full", x1)), "follower") is x1              # not numbers: last
+    assert predict(((True, x0), (False, x1)), True) is x1
+
+
+def test_a_bad_warm_start_falls_back_to_a_fresh_start():
+    """A start far from the answer (a shape from another regime) is abandoned after its
+    iteration budget and the fresh start converges to the same equilibrium."""
+    import numpy as np
+
+    from membrane_core import coupled
+    from membrane_core.analysis import build_aeroelastic
+    from membrane_core.case import load_case
+
+    model, mesh = build_aeroelastic(load_case(CASE, FAST + ["flow.alpha_deg=10"]))
+    fresh = coupled.solve_coupled(model)
+    bad = mesh.nodes.copy()
+    bad[:, 2] -= 0.3 * np.sin(np.pi * bad[:, 0])      # the sail bulged to the wrong side
+    out = coupled.solve_coupled(model, bad, warm_iterations=3)
+    assert out.converged and fresh.converged
+    assert np.abs(out.structure.positions - fresh.structure.positions).max() < 1e-6
+    assert out.log and out.log[0].startswith("warm start: not converged in 3 iterations")
+    assert out.iterations == 3 + fresh.iterations
