@@ -297,9 +297,11 @@ def plot_sweep(csv_path: str | Path, path: str | Path, *, x: str | None = None,
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.2 * nrow), squeeze=False)
     axes = axes.ravel()
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.9, max(len(groups), 1)))
+    # a key with non-numeric values (solver.aero_stiffness=none,full): categories in order
+    categories = None if np.isfinite(_floats(rows, x)).any() else list(dict.fromkeys(r.get(x, "") for r in rows))
     for (label, rs), colour in zip(groups, colours):
         ok = np.array([r.get("status") == "converged" for r in rs])
-        xs = _floats(rs, x)
+        xs = _floats(rs, x) if categories is None else np.array([categories.index(r.get(x, "")) for r in rs], float)
         for ax, q in zip(axes, quantities):
             ys = _floats(rs, q)
             ax.plot(xs[ok], ys[ok], "o-", color=colour, ms=3.5, lw=1.4, label=label)
@@ -313,6 +315,8 @@ def plot_sweep(csv_path: str | Path, path: str | Path, *, x: str | None = None,
         ax.set_xlabel(key_label(x))
         ax.set_ylabel(SWEEP_QUANTITIES.get(q, q))
         ax.grid(alpha=0.3)
+        if categories is not None:
+            ax.set_xticks(range(len(categories)), categories)
     if polar:
         ax = axes[len(quantities)]
         ax.set_xlabel(SWEEP_QUANTITIES["CDi_trefftz"])

@@ -125,3 +125,18 @@ def test_axis_labels_carry_units():
     assert key_label("flow.aws") == "flow.aws [m/s]"
     assert key_label("restraint.3.displacement.2") == "restraint.3.displacement.2 (z) [m]"
     assert key_label("material.aeroelastic_number") == "material.aeroelastic_number"
+
+
+def test_sweep_plot_of_a_non_numeric_key_uses_categories(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from membrane_core.plots import plot_sweep
+
+    csv_path = run_sweep(CASE, {"solver.aero_stiffness": ["follower", "full"]}, tmp_path / "k.csv",
+                         overrides=FAST, progress=False)
+    out = plot_sweep(csv_path, tmp_path / "k.png")
+    assert out.read_bytes()[:8] == PNG and out.stat().st_size > 10_000
+    _, rows = read_csv(csv_path)
+    # the two tangents reach the same equilibrium (a check of the sweep, not only the plot)
+    assert float(rows[0]["CL"]) == pytest.approx(float(rows[1]["CL"]), rel=1e-6)
