@@ -102,9 +102,12 @@ def edge_nodal_forces(lattice: vlm.Lattice, n_nodes: int, edge_force: np.ndarray
     return f
 
 
-def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution) -> np.ndarray:
+def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution,
+                               T: sp.spmatrix | None = None) -> np.ndarray:
     """D A^-1 B (3n, 3n), N/m: change of the nodal lattice loads through the loop strengths
-    as the element normals turn (midpoint velocities frozen, dA/dx omitted)."""
+    as the element normals turn (midpoint velocities frozen, dA/dx omitted). With the
+    restraint map T (3n, k): T^T D A^-1 B T (k, k), the products taken on the sparse
+    factors (T^T D and B T) so that only one sparse-times-dense product is formed."""
     lat = model.lattice
     tri = lat.triangles
     m, n = lat.n_elements, x.shape[0]
@@ -124,7 +127,9 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
             cols.append(3 * tri[:, j] + k)
             vals.append(g[:, k])
     B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, 3 * n))
-    G = scipy.linalg.lu_solve(sol.factors, B.toarray(), check_finite=False)   # (m, 3n)
+    if T is not None:
+        B = B @ T
+    G = scipy.linalg.lu_solve(sol.factors, B.toarray(), check_finite=False)   # (m, 3n) or (m, k)
     # D: d f_node / d Gamma (sparse). Segment force F_s = gamma_s g_s, g_s = rho V_s x l_s.
     a, b = x[lat.seg_nodes[:, 0]], x[lat.seg_nodes[:, 1]]
     g = model.rho * np.cross(sol.midpoint_velocity, b - a)                  # (s, 3)
@@ -155,6 +160,8 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
                     cols.append(j[okf])
                     vals.append(0.5 * sign[okf] * gin[okf, c])
     D = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, m))
+    if T is not None:
+        D = (T.T @ D).tocsr()
     return D @ G
 
 
@@ -251,8 +258,7 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache
             K_q = (TT @ K @ T).tocsr()
             if kind != "full":
                 return K_q
-            J = lam * aero_jacobian_lattice_part(model, x, sol)      # dense (3n, 3n)
-            return K_q.toarray() - (TT @ (TT @ J).T).T                  # T^T J T
+            return K_q.toarray() - lam * aero_jacobian_lattice_part(model, x, sol, T)   # T^T J T, dense
 
         f_ref = max(float(np.linalg.norm(f_ext)), float(np.linalg.norm(f_int)), force_floor)
         return TT @ r_x, tangent, f_ref

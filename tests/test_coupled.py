@@ -217,3 +217,18 @@ def test_true_wind_with_gradient_twists_the_apparent_wind():
     r = solve(case)
     assert r.converged, r.reason
     assert r.extra["drive"] > 0 and r.extra["side"] > 0
+
+
+def test_reduced_lattice_jacobian_equals_the_projected_full_one():
+    """aero_jacobian_lattice_part(..., T) = T^T J T, the product order changed for speed."""
+    from membrane_core.analysis import build_aeroelastic
+
+    model, mesh = build_aeroelastic(load_case("mainsail", ["mesh.divisions=[4]"]))
+    x = mesh.nodes + 0.01 * np.sin(mesh.nodes)           # a non-flat shape
+    cache = _InfluenceCache()
+    sol = aero_solution(model, x, cache)
+    T = model.structure.restraints.T
+    full = aero_jacobian_lattice_part(model, x, sol)
+    reduced = aero_jacobian_lattice_part(model, x, sol, T)
+    ref = (T.T @ (T.T @ full).T).T
+    assert np.abs(reduced - ref).max() <= 1e-12 * np.abs(ref).max()
