@@ -5,6 +5,11 @@ slope, near-field and Trefftz CDi/CL^2 per mesh, the observed order of the lift 
 (fit of successive changes against element count), and writes docs/img/vlm_convergence.png.
 
     python examples/vlm_convergence.py [--out PATH] [--levels 4]
+
+Checks (non-zero exit if one fails): the observed order of the lift slope lies in
+0.38 +- 0.1 for both gradings (the paper expects 0.5; docs/vlm.md explains the 0.38), and
+the Richardson limit is within 1 % of AVL's 0.07997/deg for the same wing (optvl 2.5,
+12 x 150 per half; docs/vlm.md).
 """
 from __future__ import annotations
 
@@ -18,6 +23,12 @@ from membrane_core.flow import wing_axes, wing_onset
 from membrane_core.mesh import planform
 
 RECT = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 4.0, 0.0], [0.0, 4.0, 0.0]]
+AVL_CLA = 0.07997          # 1/deg, AVL 3.x core (optvl 2.5) on this wing, docs/vlm.md
+
+
+def check(ok: bool, what: str) -> None:
+    if not ok:
+        raise SystemExit(f"vlm_convergence: check failed: {what}")
 
 
 def study(grading: str, levels: int) -> dict[str, np.ndarray]:
@@ -38,17 +49,23 @@ def study(grading: str, levels: int) -> dict[str, np.ndarray]:
     return {"n": n, "cla": cla, "near": near, "far": far, "order": order, "limit": limit}
 
 
-def main() -> dict[str, dict]:
+def main(argv=None) -> dict[str, dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs/img/vlm_convergence.png"))
-    ap.add_argument("--levels", type=int, default=4)
-    args = ap.parse_args()
+    ap.add_argument("--levels", type=int, default=4, help="mesh levels, at least 3")
+    args = ap.parse_args(argv)
+    if args.levels < 3:
+        ap.error("--levels must be at least 3 (an order needs two successive changes)")
     results = {g: study(g, args.levels) for g in ("uniform", "cosine")}
     for g, r in results.items():
         print(f"{g}: observed order of lift slope p = {r['order']:.2f} (error ~ N^-p), "
               f"Richardson limit {r['limit']:.5f}/deg")
         for row in zip(r["n"], r["cla"], r["near"], r["far"]):
             print("  N = %5d  CLa = %.5f/deg  CDi/CL^2 near = %.4f  Trefftz = %.4f" % row)
+    for g, r in results.items():
+        check(abs(r["order"] - 0.38) <= 0.1, f"{g}: order {r['order']:.3f} outside 0.38 +- 0.1")
+        check(abs(r["limit"] / AVL_CLA - 1.0) <= 0.01,
+              f"{g}: Richardson limit {r['limit']:.5f}/deg vs AVL {AVL_CLA}/deg (more than 1 % apart)")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

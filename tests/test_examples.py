@@ -32,3 +32,12 @@ def test_guide_example_runs_and_passes_its_checks(script, outputs, words, tmp_pa
         assert f.is_file() and f.stat().st_size > 1000, name
         if name.endswith(".png"):
             assert f.read_bytes()[:8] == PNG
+
+
+def test_vlm_convergence_example_passes_its_checks(tmp_path):
+    out = tmp_path / "vc.png"
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "vlm_convergence.py"), "--levels", "3",
+                        "--out", str(out)], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    assert "Richardson limit" in p.stdout and out.read_bytes()[:8] == PNG
