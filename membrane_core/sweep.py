@@ -788,8 +788,14 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"(continue with --resume)", file=sys.stderr)
         return 130
     _, rows = read_csv(path)
-    bad = sum(r.get("status") != "converged" for r in rows)
-    print(f"{len(rows)} points -> {path}" + (f" ({bad} not converged)" if bad else ""))
+    bad = [r for r in rows if r.get("status") != "converged"]
+    print(f"{len(rows)} points -> {path}" + (f" ({len(bad)} not converged)" if bad else ""))
+    for r in bad[:5]:                       # which ones and why, without opening the CSV
+        where = ", ".join(f"{k}={r.get(k, '')}" for k in grid)
+        reason = r.get("reason", "")
+        print(f"  {r.get('status')}: {where}: {reason[:150] + ('...' if len(reason) > 150 else '')}")
+    if len(bad) > 5:
+        print(f"  ... and {len(bad) - 5} more (status and reason columns of {path})")
     if args.vpp:
         print(f"VPP table -> {args.vpp}")
     if args.plot:

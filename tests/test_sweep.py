@@ -312,3 +312,12 @@ def test_a_bad_warm_start_falls_back_to_a_fresh_start():
     assert np.abs(out.structure.positions - fresh.structure.positions).max() < 1e-6
     assert out.log and out.log[0].startswith("warm start: not converged in 3 iterations")
     assert out.iterations == 3 + fresh.iterations
+
+
+def test_the_command_names_the_points_that_failed(tmp_path, capsys):
+    argv = [CASE, "--set", FAST[0], "--set", "flow.alpha_deg=10", "--set", "flow.speed=0,10",
+            "--csv", str(tmp_path / "f.csv"), "--no-progress"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "2 points" in out and "(1 not converged)" in out
+    assert "invalid: flow.speed=0" in out and "positive" in out
