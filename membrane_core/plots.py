@@ -199,6 +199,9 @@ SWEEP_QUANTITIES = {
     "drive": "drive [N]",
     "side": "side force [N]",
     "heel_moment": "heeling moment [N.m]",
+    "max_displacement": "largest displacement [m]",
+    "stress.max_principal": "largest principal stress [N/m]",
+    "wrinkled_fraction": "wrinkled area fraction [-]",
 }
 _KEY_UNITS = {"deg": "deg", "aws": "m/s", "tws": "m/s", "speed": "m/s", "boat_speed": "m/s",
               "reference_height": "m", "Ed": "N/m", "E": "Pa", "thickness": "m", "EA": "N", "rho": "kg/m3",
@@ -240,6 +243,15 @@ def _floats(rows: Sequence[Mapping[str, str]], key: str) -> np.ndarray:
     return np.array(out)
 
 
+def _swept_columns(columns: Sequence[str]) -> list[str]:
+    """The swept keys of a sweep CSV: the columns before 'case' (before 'status' when no
+    point produced a result)."""
+    for first_result in ("case", "status"):
+        if first_result in columns:
+            return list(columns[: list(columns).index(first_result)])
+    return []
+
+
 def sweep_series(columns: Sequence[str], rows: Sequence[Mapping[str, str]], x: str,
                  series: Sequence[str] | None = None) -> list[tuple[str, list[Mapping[str, str]]]]:
     """Group sweep rows into series: one per combination of the `series` keys (default:
@@ -248,8 +260,7 @@ def sweep_series(columns: Sequence[str], rows: Sequence[Mapping[str, str]], x: s
     if x not in columns:
         raise ValueError(f"sweep plot: no column {x!r} in the CSV (columns: {', '.join(columns[:6])}, ...)")
     if series is None:
-        swept = columns[: columns.index("case")] if "case" in columns else [x]
-        series = [k for k in swept if k != x]
+        series = [k for k in _swept_columns(columns) if k != x]
     for k in series:
         if k not in columns:
             raise ValueError(f"sweep plot: no column {k!r} in the CSV")
@@ -276,20 +287,29 @@ def plot_sweep(csv_path: str | Path, path: str | Path, *, x: str | None = None,
     columns, rows = read_csv(csv_path)
     if not rows:
         raise ValueError(f"sweep plot: {csv_path} has no rows")
-    swept = columns[: columns.index("case")] if "case" in columns else []
+    swept = _swept_columns(columns)
     if x is None:
         if not swept:
-            raise ValueError(f"sweep plot: {csv_path} is not a sweep CSV (no 'case' column)")
+            raise ValueError(f"sweep plot: {csv_path} is not a sweep CSV (no swept-key columns before "
+                             f"'case' or 'status')")
         x = swept[-1]
     groups = sweep_series(columns, rows, x, series)
+    def has(col: str) -> bool:
+        return col in columns and any(r.get(col) for r in rows)
+
     if quantities is None:
-        quantities = ["CL", "CDi_trefftz"]
-        if "drive" in columns and any(r.get("drive") for r in rows):
-            quantities += ["drive", "heel_moment"]
+        if has("CL"):
+            quantities = ["CL", "CDi_trefftz"]
+            if has("drive"):
+                quantities += ["drive", "heel_moment"]
+        else:                                 # a structure-only sweep: shape and stress
+            quantities = [q for q in ("max_displacement", "stress.max_principal", "wrinkled_fraction") if has(q)]
+        if not quantities:
+            raise ValueError(f"sweep plot: {csv_path} has no solved values to plot (see its status and reason)")
     for q in quantities:
         if q not in columns:
             raise ValueError(f"sweep plot: no column {q!r} in {csv_path}")
-    polar = "CL" in columns and "CDi_trefftz" in columns
+    polar = "CL" in quantities and has("CDi_trefftz")
     n = len(quantities) + int(polar)
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)

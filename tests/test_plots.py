@@ -140,3 +140,24 @@ def test_sweep_plot_of_a_non_numeric_key_uses_categories(tmp_path):
     _, rows = read_csv(csv_path)
     # the two tangents reach the same equilibrium (a check of the sweep, not only the plot)
     assert float(rows[0]["CL"]) == pytest.approx(float(rows[1]["CL"]), rel=1e-6)
+
+
+def test_sweep_plot_of_a_structure_only_sweep_draws_shape_and_stress(tmp_path):
+    from membrane_core.plots import plot_sweep
+
+    csv_path = run_sweep(CASE, {"load.pressure": [20.0, 40.0, 60.0]}, tmp_path / "p.csv",
+                         overrides=FAST + ["aero.enabled=false", "material.Ed=1e4"], progress=False)
+    _, rows = read_csv(csv_path)
+    d = [float(r["max_displacement"]) for r in rows]
+    # a tension-dominated membrane: deflection grows like p^(1/3) (Hencky), so sublinearly
+    assert d[0] < d[1] < d[2] and d[2] / d[0] < 3.0
+    out = plot_sweep(csv_path, tmp_path / "p.png")
+    assert out.read_bytes()[:8] == PNG and out.stat().st_size > 10_000
+
+
+def test_sweep_plot_with_nothing_solved_says_so(tmp_path):
+    from membrane_core.plots import plot_sweep
+
+    csv_path = run_sweep(CASE, {"flow.speed": [0.0, -1.0]}, tmp_path / "bad.csv", overrides=FAST, progress=False)
+    with pytest.raises(ValueError, match="no solved values"):
+        plot_sweep(csv_path, tmp_path / "bad.png")
