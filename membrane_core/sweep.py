@@ -546,6 +546,11 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
                     prev = solve_point(case, overrides, keys, p, prev, want_vtu)
                     emit(prev)
         else:
+            if workers is not None and len(todo) < int(workers):
+                # chains are the unit of parallel work: say so instead of idling workers
+                print(f"membrane-wing: note: {len(todo)} warm-start chain(s) for {workers} workers, so "
+                      f"{int(workers) - len(todo)} will idle; --segment K cuts the lines of the last axis "
+                      f"into chains of K points (docs/sweep.md)", file=sys.stderr)
             _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu)
         sink.finish(order)
         warm_store.clear()

@@ -321,3 +321,11 @@ def test_the_command_names_the_points_that_failed(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "2 points" in out and "(1 not converged)" in out
     assert "invalid: flow.speed=0" in out and "positive" in out
+
+
+def test_more_workers_than_chains_gets_a_hint(tmp_path, capsys):
+    out = run_sweep(CASE, {"flow.alpha_deg": [4.0, 8.0]}, tmp_path / "one.csv", overrides=FAST, workers=2,
+                    progress=False)
+    assert len(rows(out)) == 2
+    err = capsys.readouterr().err
+    assert "1 warm-start chain(s) for 2 workers" in err and "--segment" in err
