@@ -279,9 +279,12 @@ def plot_sweep(csv_path: str | Path, path: str | Path, *, x: str | None = None,
                series: Sequence[str] | None = None, quantities: Sequence[str] | None = None) -> Path:
     """Lift curves and polars from a sweep CSV (membrane_core.sweep): one panel per
     quantity against `x` (default: the last swept key) and the polar CL vs CDi (Trefftz),
-    one line per series (default: each combination of the other swept keys).
+    one line per series (default: each combination of the other swept keys). Default
+    quantities: CL, CDi_trefftz (+ drive, heel_moment in the boat frame); for a
+    structure-only sweep max_displacement, stress.max_principal, wrinkled_fraction.
     Unconverged points are left out of the lines and shown as crosses at their values
-    when they have any. Writes the figure and returns its path."""
+    when they have any. Writes the figure and returns its path; ValueError (one line)
+    when there is nothing to plot or a column is missing."""
     from .sweep import read_csv
 
     columns, rows = read_csv(csv_path)
@@ -294,6 +297,7 @@ def plot_sweep(csv_path: str | Path, path: str | Path, *, x: str | None = None,
                              f"'case' or 'status')")
         x = swept[-1]
     groups = sweep_series(columns, rows, x, series)
+
     def has(col: str) -> bool:
         return col in columns and any(r.get(col) for r in rows)
 
