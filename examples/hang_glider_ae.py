@@ -12,9 +12,11 @@ Equivalent commands (what this script runs, through membrane_core.cli):
 
     membrane-wing sweep hang-glider --set material.aeroelastic_number=300,1000,10000,100000 \\
         --set flow.alpha_deg=5:25:5 --csv DIR/hang_glider_ae.csv --plot DIR/hang_glider_ae.png
-    membrane-wing solve hang-glider --rigid --set flow.alpha_deg=A --json -     # A = 5 ... 25
+    membrane-wing sweep hang-glider --rigid --set flow.alpha_deg=5:25:5 --csv DIR/hang_glider_rigid.csv
+    membrane-wing solve hang-glider --rigid --set flow.alpha_deg=15 --json -
 
-Checks (non-zero exit if one fails): every point converges; CL rises with alpha; at every
+Checks (non-zero exit if one fails): every point converges; the rigid sweep and a rigid
+solve agree exactly at alpha 15; CL rises with alpha; at every
 alpha a more flexible sail lifts less (the free trailing edge lifts and washes the wing
 out) and every membrane CL lies below the rigid one; and the lift lost to flexibility,
 CL_rigid - CL(AE), falls like AE^(-1/3) - the scaling of a tension-dominated membrane,
@@ -63,7 +65,14 @@ def run(out: Path) -> dict:
     cl = np.array([float(r["CL"]) for r in rows]).reshape(len(AE), len(ALPHA))
     ae_out = np.array([float(r["aeroelastic_number"]) for r in rows]).reshape(len(AE), len(ALPHA))
     check(np.allclose(ae_out, np.array(AE)[:, None], rtol=1e-9), f"the solves ran at the swept AE: {ae_out[:, 0]}")
-    rigid = np.array([rigid_cl(a) for a in ALPHA])
+    rigid_csv = out / "hang_glider_rigid.csv"
+    rc = cli.main(["sweep", "hang-glider", "--rigid", "--set", "flow.alpha_deg=5:25:5", "--csv", str(rigid_csv),
+                   "--no-progress"])
+    check(rc == 0, f"the rigid sweep exited with {rc}")
+    _, rrows = read_csv(rigid_csv)
+    check(all(r["status"] == "converged" for r in rrows), "the rigid sweep solved every point")
+    rigid = np.array([float(r["CL"]) for r in rrows])
+    check(rigid_cl(15.0) == rigid[ALPHA.index(15.0)], "the rigid sweep and a rigid solve agree at alpha 15")
     print(f"{'alpha':>6} " + " ".join(f"{'AE ' + format(a, 'g'):>10}" for a in AE) + f" {'rigid':>10}")
     for j, a in enumerate(ALPHA):
         print(f"{a:6.1f} " + " ".join(f"{cl[i, j]:10.4f}" for i in range(len(AE))) + f" {rigid[j]:10.4f}")

@@ -213,14 +213,15 @@ def _one_line(exc: BaseException) -> str:
 
 
 def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None,
-                vtu: bool = False):
+                vtu: bool = False, rigid: bool = False):
     """Solve one grid point. ``prev`` is the return value of the previous point of the
     same chain (None at the start of a chain). Returns ``(index, row, warm, vtu_bytes)``
     where row is the CSV cells of the point, warm the chain's last (up to) two converged
     shapes as ((last-axis value, node positions), ...) to start the next point from, and
     vtu_bytes the point's VTU file when ``vtu`` is set and the solve produced a shape (else
     None; the bytes travel back to the client, so a remote worker needs no shared folder).
-    Never raises for a failing point."""
+    ``rigid`` freezes the shape (as `solve --rigid`; no warm start is needed). Never raises
+    for a failing point."""
     from threadpoolctl import threadpool_limits
 
     from .analysis import solve
@@ -237,7 +238,8 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
         # one BLAS thread per solve wherever it runs: dask workers start with one, and the
         # same thread count gives the same rounding, so every backend writes the same bytes
         with threadpool_limits(limits=1, user_api="blas"):
-            result = solve(c, x0=predict(warm, point.values[-1]), warm_iterations=WARM_START_ITERATIONS)
+            result = solve(c, rigid=True) if rigid else \
+                solve(c, x0=predict(warm, point.values[-1]), warm_iterations=WARM_START_ITERATIONS)
         data = result.to_json()
         row.update(flatten_result(data))
         row["status"] = data.get("status") or ""
@@ -455,7 +457,7 @@ def _validate(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence])
 def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLike, *,
               overrides: Sequence[str] = (), workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, progress=None, segment: int | None = None,
-              vtu_dir: str | os.PathLike | None = None) -> Path:
+              vtu_dir: str | os.PathLike | None = None, rigid: bool = False) -> Path:
     """Solve every point of ``grid`` ({dotted key: values}, e.g. from parse_grid) for
     ``case`` (a case file or built-in name) with fixed ``overrides`` ("KEY=VALUE"), writing
     one CSV row per point to ``csv_path`` (see docs/sweep.md). ``workers`` starts a
@@ -466,7 +468,8 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
     callable(done, total, row). ``segment`` cuts each line into warm-start chains of at
     most that many points (more parallelism for few long lines). ``vtu_dir``: also write a
     VTU file per solved point there (point_NNNNN.vtu, NNNNN = the row's grid index) and a
-    ParaView collection sweep.pvd. Returns the CSV path.
+    ParaView collection sweep.pvd. ``rigid``: solve the shape frozen (pure aerodynamics).
+    Returns the CSV path.
     Raises CaseError on bad input; KeyboardInterrupt leaves the rows written so far."""
     if workers is not None and scheduler is not None:
         raise CaseError("sweep: give either workers or scheduler, not both")
@@ -543,7 +546,7 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
         if workers is None and scheduler is None:
             for chain, prev in todo:
                 for p in chain:
-                    prev = solve_point(case, overrides, keys, p, prev, want_vtu)
+                    prev = solve_point(case, overrides, keys, p, prev, want_vtu, rigid)
                     emit(prev)
         else:
             if workers is not None and len(todo) < int(workers):
@@ -551,7 +554,7 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
                 print(f"membrane-wing: note: {len(todo)} warm-start chain(s) for {workers} workers, so "
                       f"{int(workers) - len(todo)} will idle; --segment K cuts the lines of the last axis "
                       f"into chains of K points (docs/sweep.md)", file=sys.stderr)
-            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu)
+            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu, rigid)
         sink.finish(order)
         warm_store.clear()
         if vtu_path is not None:
@@ -619,7 +622,7 @@ def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore
     return emit
 
 
-def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False) -> None:
+def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False, rigid=False) -> None:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -649,7 +652,7 @@ def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=Fa
     try:
         for chain, prev in todo:
             for p in chain:
-                prev = client.submit(solve_point, case, list(overrides), keys, p, prev, want_vtu, pure=False,
+                prev = client.submit(solve_point, case, list(overrides), keys, p, prev, want_vtu, rigid, pure=False,
                                      key=f"membrane-sweep-{token}-{p.index}")
                 futures.append(prev)
         for fut in as_completed(futures):
@@ -745,6 +748,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="cut each line of the last axis into warm-start chains of at most K points")
     p.add_argument("--resume", action="store_true", help="keep the rows already in the CSV and solve the rest")
     p.add_argument("--vpp", metavar="PATH", help="also write a sail-force table for a VPP (boat frame)")
+    p.add_argument("--rigid", action="store_true", help="freeze the shape (pure aerodynamics), as solve --rigid")
     p.add_argument("--plot", metavar="PATH",
                    help="also draw lift curves and polars (.png/.pdf/.svg), one line per series")
     p.add_argument("--vtu-dir", metavar="DIR", help="also write one VTU per point and sweep.pvd for ParaView")
@@ -775,7 +779,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = run_sweep(args.case, grid, args.csv, overrides=fixed, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume,
                          progress=False if args.no_progress else None, segment=args.segment,
-                         vtu_dir=args.vtu_dir)
+                         vtu_dir=args.vtu_dir, rigid=args.rigid)
         if args.vpp:
             write_vpp_table(path, args.vpp, args.case, fixed, list(grid))
         if args.plot:

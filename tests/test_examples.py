@@ -19,7 +19,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 @pytest.mark.parametrize("script, outputs, words", [
     ("trim_study.py", ["trim_study.png", "trim_sail.png", "trim_study.csv"], "clew dz"),
     ("vpp_polar.py", ["vpp_polar.png", "vpp_table.csv", "vpp_sweep.csv"], "AWS  AWA"),
-    ("hang_glider_ae.py", ["hang_glider_ae.png", "hang_glider_ae.csv"], "lift loss ratio per decade"),
+    ("hang_glider_ae.py", ["hang_glider_ae.png", "hang_glider_ae.csv", "hang_glider_rigid.csv"],
+     "lift loss ratio per decade"),
 ])
 def test_guide_example_runs_and_passes_its_checks(script, outputs, words, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

@@ -329,3 +329,16 @@ def test_more_workers_than_chains_gets_a_hint(tmp_path, capsys):
     assert len(rows(out)) == 2
     err = capsys.readouterr().err
     assert "1 warm-start chain(s) for 2 workers" in err and "--segment" in err
+
+
+def test_rigid_sweep_matches_rigid_solves(tmp_path):
+    from membrane_core.analysis import solve_rigid
+    from membrane_core.case import load_case
+
+    out = run_sweep(CASE, {"flow.alpha_deg": [4.0, 8.0]}, tmp_path / "r.csv", overrides=FAST, rigid=True,
+                    progress=False)
+    r = rows(out)
+    for row, a in zip(r, (4.0, 8.0)):
+        ref = solve_rigid(load_case(CASE, FAST + [f"flow.alpha_deg={a}"]))
+        assert row["status"] == "converged" and float(row["CL"]) == ref.CL
+        assert row["wrinkled_fraction"] == "" and row["max_displacement"] == "0.0"
