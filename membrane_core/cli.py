@@ -31,8 +31,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="write a figure (.png/.pdf/.svg): pressure map, principal stresses, loaded vs unloaded shape")
     sub.add_parser("sweep", add_help=False,
                    help="one solve per grid point: sweep CASE --set KEY=START:STOP:STEP ... --csv PATH "
-                        "[--workers N | --scheduler ADDRESS] [--resume] [--rigid] [--vpp PATH] [--plot PATH] [--vtu-dir DIR] "
-                        "(docs/sweep.md)")
+                        "[--workers N | --scheduler ADDRESS] [--resume] [--rigid] [--vpp PATH] [--plot PATH] "
+                        "[--vtu-dir DIR] (docs/sweep.md)")
     b = sub.add_parser("build-fmu", help="build and validate MembraneWing.fmu (same as python build_fmu.py)")
     b.add_argument("case", nargs="?", default="mainsail", help="case file or built-in case (default: mainsail)")
     b.add_argument("-o", "--output", default="dist/MembraneWing.fmu", help="FMU path")

@@ -143,7 +143,8 @@ def draw_stress_glyphs(ax, result: Result, e1: np.ndarray, e2: np.ndarray) -> bo
             ax.add_collection(LineCollection(segs, colors=STATE_COLOURS[st], lw=1.3, label=label))
     ax.plot([], [], " ", label=f"scale: {0.9 * h:.3g} m = {sref:.4g} N/m")
     if clipped:
-        ax.plot([], [], " ", label=f"{clipped} glyph{'s' if clipped > 1 else ''} clipped at {CLIP * sref:.4g} N/m (max {sig.max():.4g})")
+        plural = "s" if clipped > 1 else ""
+        ax.plot([], [], " ", label=f"{clipped} glyph{plural} clipped at {CLIP * sref:.4g} N/m (max {sig.max():.4g})")
     ax.legend(fontsize=8, loc="best", framealpha=0.8)
     ax.set_title("principal stresses")
     return True
