@@ -79,6 +79,10 @@ def _solve(args) -> int:
     from .analysis import solve
 
     case = load_case(args.case, args.overrides)
+    if args.plot:  # a path that cannot take the figure fails before the solve, not after
+        from .plots import check_figure_path
+
+        _for_option("--plot", check_figure_path, args.plot)
     result = solve(case, rigid=args.rigid)
     data = result.to_json()
     if args.json == "-":
@@ -90,23 +94,26 @@ def _solve(args) -> int:
     if args.vtu:
         from .export import write_result_vtu
 
-        try:
-            write_result_vtu(args.vtu, result)
-        except ValueError as exc:
-            raise CaseError(f"--vtu: {exc}") from None
+        _for_option("--vtu", write_result_vtu, args.vtu, result)
     if args.plot:
         from .plots import plot_result
 
-        try:
-            plot_result(result, args.plot)
-        except ValueError as exc:
-            raise CaseError(f"--plot: {exc}") from None
+        _for_option("--plot", plot_result, result, args.plot)
     if args.json != "-":
         _summary(data)
         for what in ("vtu", "plot"):
             if getattr(args, what):
                 print(f"{what:26s} {getattr(args, what)}")
     return 0 if result.status != "invalid" else 2
+
+
+def _for_option(option: str, fn, *args):
+    """fn(*args), its ValueError (a path that cannot be written) turned into the one-line
+    CaseError of the command-line option that named the path."""
+    try:
+        return fn(*args)
+    except ValueError as exc:
+        raise CaseError(f"{option}: {exc}") from None
 
 
 def _summary(d: dict) -> None:

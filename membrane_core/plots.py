@@ -30,13 +30,28 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | Path, dpi: int = 110) -> Path:
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_figure_path(path: str | Path) -> Path:
+    """The figure path, or ValueError (one line, naming it) when a figure cannot be written
+    there: a suffix matplotlib is not asked for, a missing folder, no matplotlib. Cheap:
+    the commands call it before solving."""
     path = Path(path)
-    if path.suffix.lower() not in (".png", ".pdf", ".svg"):
+    if path.suffix.lower() not in FIGURE_SUFFIXES:
         raise ValueError(f"cannot write {path}: give a .png, .pdf or .svg file")
     if not path.parent.is_dir():
         raise ValueError(f"cannot write {path}: folder {path.parent} does not exist (create it first)")
     try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ValueError(f"cannot write {path}: plots need matplotlib: pip install 'membrane-wing[plot]'") from None
+    return path
+
+
+def _save(fig, path: str | Path, dpi: int = 110) -> Path:
+    try:
+        path = check_figure_path(path)
         fig.savefig(path, dpi=dpi)
     except OSError as exc:
         raise ValueError(f"cannot write {path}: {exc.strerror or exc}") from None

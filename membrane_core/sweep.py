@@ -232,8 +232,7 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
     items = list(overrides) + [_override(k, v) for k, v in zip(keys, point.values)]
     try:
         c = load_case(case, items)
-        n = build_mesh(c).n_nodes
-        if any(x.shape != (n, 3) for _, x in warm):
+        if warm and any(x.shape != (build_mesh(c).n_nodes, 3) for _, x in warm):
             warm = ()       # a swept mesh key: the neighbours' shapes do not fit
         # one BLAS thread per solve wherever it runs: dask workers start with one, and the
         # same thread count gives the same rounding, so every backend writes the same bytes
@@ -816,15 +815,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _check_plot_path(plot: str) -> None:
     """Fail before solving (not after an hour of sweep) on a plot path that cannot work."""
-    p = Path(plot)
-    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise CaseError(f"--plot {p}: give a .png, .pdf or .svg file")
+    from .plots import check_figure_path
+
     try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise CaseError("--plot needs matplotlib: pip install 'membrane-wing[plot]'") from None
-    if p.parent != Path("") and not p.parent.is_dir():
-        raise CaseError(f"--plot {p}: folder {p.parent} does not exist (create it first)")
+        check_figure_path(plot)
+    except ValueError as exc:
+        raise CaseError(f"--plot: {exc}") from None
 
 
 if __name__ == "__main__":  # pragma: no cover

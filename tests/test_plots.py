@@ -161,3 +161,13 @@ def test_sweep_plot_with_nothing_solved_says_so(tmp_path):
     csv_path = run_sweep(CASE, {"flow.speed": [0.0, -1.0]}, tmp_path / "bad.csv", overrides=FAST, progress=False)
     with pytest.raises(ValueError, match="no solved values"):
         plot_sweep(csv_path, tmp_path / "bad.png")
+
+
+def test_solve_refuses_a_bad_plot_path_before_solving(tmp_path, capsys, monkeypatch):
+    import membrane_core.analysis as analysis
+
+    def no_solve(*a, **k):
+        raise AssertionError("solved before checking the plot path")
+    monkeypatch.setattr(analysis, "solve", no_solve)
+    assert cli_main(["solve", "arrow-wing", "--rigid", "--plot", str(tmp_path / "a.jpg")]) == 2
+    assert ".png, .pdf or .svg" in capsys.readouterr().err
