@@ -60,11 +60,36 @@ def boat_outputs(force, moment) -> dict[str, float]:
             "ce_height": heel_moment / fy if abs(fy) > 1e-12 * (abs(fx) + 1.0) else float("nan")}
 
 
-def lattice_for(case: Case, mesh) -> vlm.Lattice:
+def lattice_for(case: Case, mesh, onset=None) -> vlm.Lattice:
+    """The case's lattice on `mesh` (the rig as it stands, heel applied)."""
+    onset = onset if onset is not None else onset_for(case)
+    check_images(case, onset)
     try:
-        return vlm.build_lattice(mesh, case.aero.trailing_edge, case.aero.symmetry, case.aero.water_plane_z)
+        return vlm.build_lattice(mesh, case.aero.trailing_edge, case.aero.symmetry, case.aero.water_plane_z,
+                                 kind=case.aero.lattice, flow=onset.velocity(mesh.nodes))
     except MeshError as exc:
         raise CaseError(f"{case.source}: [aero] {exc}") from None
+
+
+def check_images(case: Case, onset) -> None:
+    """A mirror image is only the right model when the onset flow is itself symmetric
+    about the plane: no sideslip with a y=0 symmetry plane, no flow through the water."""
+    v = onset.reference_velocity
+    speed = float(np.linalg.norm(v))
+    sym = (case.aero.symmetry or "").replace(" ", "")
+    if sym:
+        axis = "xyz".index(sym[0])
+        if abs(v[axis]) > 1e-9 * speed:
+            what = ("[flow] beta_deg = %g" % case.flow.beta_deg if case.frame == "wing" and axis == 1
+                    else "the onset flow")
+            raise CaseError(f"{case.source}: [aero] symmetry = {case.aero.symmetry!r} with {what}: the flow "
+                            f"crosses the mirror plane, so the image is not a symmetric half; mesh the whole "
+                            f"wing and remove symmetry, or set the sideslip to 0")
+    if case.aero.water_plane_z is not None and abs(v[2]) > 1e-9 * speed:
+        what = "[flow] alpha_deg = %g" % case.flow.alpha_deg if case.frame == "wing" else "the onset flow"
+        raise CaseError(f"{case.source}: [aero] water_plane_z with {what}: the onset flow crosses the water "
+                        f"plane; give the incidence by rotating the wing (corners or twist) with alpha_deg = 0, "
+                        f"or remove water_plane_z")
 
 
 def solve_rigid(case: Case, mesh=None) -> Result:
@@ -74,7 +99,7 @@ def solve_rigid(case: Case, mesh=None) -> Result:
         raise CaseError(f"{case.source}: --rigid needs aerodynamics; [aero] enabled is false")
     case, mesh = rig_for(case, mesh)
     onset = onset_for(case)
-    lattice = lattice_for(case, mesh)
+    lattice = lattice_for(case, mesh, onset)
     sol = vlm.solve(lattice, mesh.nodes, onset, case.flow.rho)
     return aero_result(case, mesh, mesh.nodes, onset, sol, status="converged", iterations=0, residual=0.0)
 
@@ -135,7 +160,7 @@ def build_aeroelastic(case: Case, mesh=None) -> tuple[AeroelasticModel, object]:
         raise CaseError(f"{case.source}: {exc}") from None
     onset = onset_for(case)
     _, chord = reference_values(case, mesh)
-    model = AeroelasticModel(structure=structure, lattice=lattice_for(case, mesh), onset=onset, rho=case.flow.rho,
+    model = AeroelasticModel(structure=structure, lattice=lattice_for(case, mesh, onset), onset=onset, rho=case.flow.rho,
                              aero_stiffness=case.solver.aero_stiffness,
                              geometry_tolerance=1e-3 * case.solver.tolerance * chord)
     return model, mesh

@@ -29,7 +29,7 @@ _TABLES: dict[str, dict[str, str]] = {
     "mesh": {"generator": "str", "corners": "points", "divisions": "ints", "grading": "str",
              "span_grading": "str", "layout": "str", "camber": "num", "twist_deg": "num", "file": "str"},
     "aero": {"enabled": "bool", "trailing_edge": "str", "symmetry": "str", "water_plane_z": "num",
-             "reference_area": "pos", "reference_chord": "pos", "pressure_method": "str"},
+             "reference_area": "pos", "reference_chord": "pos", "pressure_method": "str", "lattice": "str"},
     "flow": {"speed": "nonneg", "alpha_deg": "num", "beta_deg": "num", "rho": "pos",
              "aws": "nonneg", "awa_deg": "num", "heel_deg": "num", "tws": "nonneg", "twa_deg": "num",
              "boat_speed": "nonneg", "reference_height": "pos", "gradient_exponent": "nonneg"},
@@ -71,6 +71,7 @@ class AeroSpec:
     water_plane_z: float | None = None
     reference_area: float | None = None
     reference_chord: float | None = None
+    lattice: str = "quarter-chord"       # vlm.LATTICES: "quarter-chord" (default) or "paper"
 
 
 @dataclass(frozen=True)
@@ -389,6 +390,9 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
     sym = aero_t.get("symmetry")
     if sym is not None and sym.replace(" ", "") not in ("y=0", "z=0", "x=0"):
         raise CaseError(f"{source}: [aero] symmetry = {sym!r}; use 'y=0' (other planes: 'x=0', 'z=0')")
+    kind = aero_t.get("lattice", AeroSpec.lattice)
+    if kind not in ("quarter-chord", "paper"):
+        raise CaseError(f"{source}: [aero] lattice = {kind!r}; use 'quarter-chord' (the default) or 'paper'")
     aero = AeroSpec(**aero_t)
 
     flow_t = _table(data, "flow", source)

@@ -83,14 +83,12 @@ def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache
     """Lattice loads on shape x, reusing the cached factorisation when x is within the
     geometry tolerance of the shape it was built for."""
     lat = model.lattice
-    cp, nrm, area = vlm.element_geometry(lat.triangles, x)
     if cache.x is None or np.abs(x - cache.x).max() > model.geometry_tolerance:
         cache.factors = vlm.factor(vlm.influence(lat, x, model.onset))
         cache.x = x.copy()
         cache.builds += 1
-    rhs = -np.einsum("ij,ij->i", model.onset.velocity(cp), nrm)
-    gamma = scipy.linalg.lu_solve(cache.factors, rhs, check_finite=False)
-    return vlm.loads(lat, x, model.onset, model.rho, gamma, cp=cp, normals=nrm, areas=area, factors=cache.factors)
+    gamma = scipy.linalg.lu_solve(cache.factors, vlm.rhs(lat, x, model.onset), check_finite=False)
+    return vlm.loads(lat, x, model.onset, model.rho, gamma, factors=cache.factors)
 
 
 def edge_nodal_forces(lattice: vlm.Lattice, n_nodes: int, edge_force: np.ndarray) -> np.ndarray:
@@ -112,11 +110,15 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
     tri = lat.triangles
     m, n = lat.n_elements, x.shape[0]
     nrm, area = sol.normals, sol.areas
+    xv = sol.lattice_nodes
+    W = lat.dof_map           # lattice coordinates = W @ mesh coordinates
+    if W is not None:
+        T = W if T is None else (W @ T).tocsr()
     # B: d rhs_i / d x_j = -V_i^T (I - n n^T) [e_j]x / |c|, |c| = 2 A, V_i the total
     # velocity at the control point: the induced part turns with the normal as well
     v_cp = model.onset.velocity(sol.control_points) + vlm.induced_at(lat, x, model.onset, sol, sol.control_points)
     proj = v_cp - np.einsum("ij,ij->i", v_cp, nrm)[:, None] * nrm          # (I - n n^T) V
-    p = x[tri]
+    p = xv[tri]
     sides = [p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]]
     rows, cols, vals = [], [], []
     for j in range(3):
@@ -131,7 +133,7 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
         B = B @ T
     G = scipy.linalg.lu_solve(sol.factors, B.toarray(), check_finite=False)   # (m, 3n) or (m, k)
     # D: d f_node / d Gamma (sparse). Segment force F_s = gamma_s g_s, g_s = rho V_s x l_s.
-    a, b = x[lat.seg_nodes[:, 0]], x[lat.seg_nodes[:, 1]]
+    a, b = xv[lat.seg_nodes[:, 0]], xv[lat.seg_nodes[:, 1]]
     g = model.rho * np.cross(sol.midpoint_velocity, b - a)                  # (s, 3)
     share = np.where(lat.seg_free, 1.0, 0.5)
     rows, cols, vals = [], [], []
@@ -167,7 +169,8 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
 
 def lattice_load_stiffness(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution) -> np.ndarray:
     """(m, 9, 9) N/m: exact derivative of the nodal lattice loads with respect to the
-    element's own node positions at frozen loop strengths and midpoint velocities.
+    element's own lattice-node positions at frozen loop strengths and midpoint velocities
+    (the quarter-chord lattice's suction correction is frozen as well).
 
     Element e's normal force P_e = sum_s w_s gamma_s (g_s . n_e), g_s = rho V_s x l_s, acts
     as P_e n_e / 3 on each node; free segments add half their in-plane force
@@ -177,12 +180,13 @@ def lattice_load_stiffness(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMS
     lat = model.lattice
     tri = lat.triangles
     m = lat.n_elements
-    p = x[tri]
+    xv = sol.lattice_nodes
+    p = xv[tri]
     nrm, area = sol.normals, sol.areas
     sides = [p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]]
     proj = np.eye(3) - nrm[:, :, None] * nrm[:, None, :]                          # (m, 3, 3)
     dn = np.concatenate([proj @ skew(e) for e in sides], axis=2) / (2.0 * area)[:, None, None]  # (m, 3, 9)
-    a, b = x[lat.seg_nodes[:, 0]], x[lat.seg_nodes[:, 1]]
+    a, b = xv[lat.seg_nodes[:, 0]], xv[lat.seg_nodes[:, 1]]
     rho = model.rho
     g = rho * np.cross(sol.midpoint_velocity, b - a)                              # (s, 3)
     gv = rho * skew(sol.midpoint_velocity)                                       # dg/dl (s, 3, 3)
@@ -223,6 +227,20 @@ def lattice_load_stiffness(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMS
     return K
 
 
+def aero_load_stiffness(model: AeroelasticModel, st: StructuralModel, sol: vlm.VLMSolution, lam: float,
+                        kind: str) -> sp.csr_matrix:
+    """(3n, 3n) N/m: derivative of the mesh nodal lattice loads at frozen loop strengths,
+    'follower' (the pressure turning with the element) or 'full' (lattice_load_stiffness),
+    taken on the lattice nodes and brought to the mesh as W^T K W."""
+    if kind == "full":
+        Kp = lam * lattice_load_stiffness(model, sol.lattice_nodes, sol)
+    else:
+        _, Kp = pressure_forces(st.mesh.triangles, sol.lattice_nodes, lam * sol.pressure_jump, tangent=True)
+    K = st.pattern.assemble([Kp, np.zeros((st.cables.n_elements, 6, 6))])
+    W = model.lattice.dof_map
+    return K if W is None else (W.T @ K @ W).tocsr()
+
+
 def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache):
     """residual_and_tangent(q) for newton(): (r_q, K_q, f_ref)."""
     st = model.structure
@@ -243,18 +261,15 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache
         x = rmap.positions(x_ref, q, lam)
         sol = aero_solution(model, x, cache)
         resp = membrane_response(st.reference, st.material, x, True)
-        fp, Kp = pressure_forces(st.mesh.triangles, x, lam * sol.pressure_jump, tangent=kind == "follower")
-        if kind == "full":
-            Kp = lam * lattice_load_stiffness(model, x, sol)
         fc, Kc, _, _ = cable_response(st.cables, x, True)
         f_int = assemble_vector(tri_dofs, resp.forces, n3) + assemble_vector(cab_dofs, fc, n3)
-        f_ext = (assemble_vector(tri_dofs, fp, n3)
-                 + lam * edge_nodal_forces(model.lattice, st.mesh.n_nodes, sol.edge_force).ravel()
-                 + lam * rmap.applied_force.ravel())
+        f_ext = lam * (vlm.nodal_forces(model.lattice, sol).ravel() + rmap.applied_force.ravel())
         r_x = f_int - f_ext
 
         def tangent():
-            K = st.pattern.assemble([resp.stiffness if kind == "none" else resp.stiffness - Kp, Kc])
+            K = st.pattern.assemble([resp.stiffness, Kc])
+            if kind != "none":
+                K = K - aero_load_stiffness(model, st, sol, lam, kind)
             K_q = (TT @ K @ T).tocsr()
             if kind != "full":
                 return K_q
@@ -277,11 +292,7 @@ def tension_start(model: AeroelasticModel, lam: float, cache: _InfluenceCache) -
     T = rmap.T
     x = rmap.positions(st.mesh.nodes, np.zeros(rmap.n_dof), lam)
     sol = aero_solution(model, x, cache)
-    tri_dofs = element_dofs(st.mesh.triangles)
-    n3 = 3 * st.mesh.n_nodes
-    fp, _ = pressure_forces(st.mesh.triangles, x, lam * sol.pressure_jump, tangent=False)
-    f = assemble_vector(tri_dofs, fp, n3) + lam * edge_nodal_forces(model.lattice, st.mesh.n_nodes,
-                                                                    sol.edge_force).ravel()
+    f = lam * vlm.nodal_forces(model.lattice, sol).ravel()
     ref = st.reference
     lap = ref.area[:, None, None] * np.einsum("mia,mja->mij", ref.grad, ref.grad)       # unit tension
     block = (lap[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]).reshape(-1, 9, 9)
@@ -387,8 +398,8 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     converged = bool(res.converged and lam >= 1.0)
     x = rmap.positions(x_ref, q if converged else res.q, lam if converged else min(1.0, lam + dlam))
     sol = aero_solution(model, x, cache)
-    srf = structure_result(st, x, q if converged else res.q, pressure=sol.pressure_jump,
-                           extra_force=edge_nodal_forces(model.lattice, st.mesh.n_nodes, sol.edge_force),
+    srf = structure_result(st, x, q if converged else res.q, pressure=np.zeros(st.mesh.n_elements),
+                           extra_force=vlm.nodal_forces(model.lattice, sol),
                            converged=converged, status="converged" if converged else "not_converged",
                            reason=res.reason if converged else "; ".join(notes[-3:]) or res.reason,
                            iterations=iterations, history=history)

@@ -82,10 +82,12 @@ def apparent_onset(aws: float, awa_deg: float, reference_height: float = 10.0) -
 
 def boat_axes(reference_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(drag direction, lift direction) for the boat frame: drag along the apparent wind,
-    lift horizontal and perpendicular to it (towards the bow for a sail at AWA 90)."""
+    lift horizontal and perpendicular to it, towards leeward, so that a drawing sail has
+    positive lift on either tack (towards the bow for a sail at AWA +-90)."""
     v = np.array([reference_velocity[0], reference_velocity[1], 0.0])
     d = v / np.linalg.norm(v)
-    return d, np.cross(d, [0.0, 0.0, 1.0])
+    lift = np.cross(d, [0.0, 0.0, 1.0])
+    return d, (lift if v[1] >= 0 else -lift)
 
 
 def heel_rotation(heel_deg: float) -> np.ndarray:

@@ -26,6 +26,9 @@ from .case import Case, builtin_cases, load_case
 log = logging.getLogger(__name__)
 
 RHO, SPEED = 1.225, 10.0
+# The reproduction uses the paper's own lattice (control points at the centroids, loops on
+# the mesh); the default quarter-chord lattice is compared with it in docs/vlm.md.
+PAPER_LATTICE = "aero.lattice=paper"
 Q_CASE = 0.5 * RHO * SPEED**2          # 61.25 Pa, the built-in cases' dynamic pressure
 
 
@@ -106,7 +109,7 @@ PAPER_TABLE1 = {(4, 8): (0.0606, 0.064), (6, 10): (0.0600, 0.070)}
 def study_table1(s: Settings) -> list[dict]:
     rows = []
     for div in s.table1:
-        case = load_case("arrow-wing", [f"mesh.divisions=[{div[0]},{div[1]}]"])
+        case = load_case("arrow-wing", [PAPER_LATTICE, f"mesh.divisions=[{div[0]},{div[1]}]"])
         r = solve_rigid(case)
         alpha = case.flow.alpha_deg
         rows.append({"div": div, "elements": r.mesh.n_elements, "CLa": r.CL / alpha, "near": r.CDi / r.CL**2,
@@ -117,7 +120,7 @@ def study_table1(s: Settings) -> list[dict]:
 # ----------------------------------------------------------------------------- Figs 2-4
 
 def sail_case(n: int, overrides: tuple[str, ...] = ()) -> Case:
-    return load_case("triangular-sail", [f"mesh.divisions=[{n}]", *overrides])
+    return load_case("triangular-sail", [PAPER_LATTICE, f"mesh.divisions=[{n}]", *overrides])
 
 
 def uniform_pressure_case(n: int) -> Case:
@@ -224,7 +227,7 @@ def continuation(name: str, alphas, overrides: tuple[str, ...] = ()) -> list[dic
     rows, x0 = [], None
     for a in alphas:
         t0 = time.perf_counter()
-        r = solve(load_case(name, [f"flow.alpha_deg={a}", *overrides]), x0=x0)
+        r = solve(load_case(name, [PAPER_LATTICE, f"flow.alpha_deg={a}", *overrides]), x0=x0)
         rows.append({"alpha": float(a), "CL": r.CL if r.converged else float("nan"), "status": r.status,
                      "iterations": r.iterations, "time": time.perf_counter() - t0, "reason": r.reason,
                      "result": r})
@@ -234,7 +237,7 @@ def continuation(name: str, alphas, overrides: tuple[str, ...] = ()) -> list[dic
 
 
 def study_fig6(s: Settings) -> dict:
-    rigid = [{"alpha": a, "CL": solve_rigid(load_case("swept-wing", [f"flow.alpha_deg={a}"])).CL}
+    rigid = [{"alpha": a, "CL": solve_rigid(load_case("swept-wing", [PAPER_LATTICE, f"flow.alpha_deg={a}"])).CL}
              for a in s.fig6_alpha]
     out = {"rigid": rigid}
     for name, key in (("swept-wing", "restrained"), ("swept-wing-free-te", "free")):
@@ -300,7 +303,7 @@ def study_convergence(s: Settings, rigid: bool = False) -> list[dict]:
     for name in names:
         for kind in ("none", "follower", "full"):
             t0 = time.perf_counter()
-            model, _ = build_aeroelastic(load_case(name, [f"solver.aero_stiffness={kind}"]))
+            model, _ = build_aeroelastic(load_case(name, [PAPER_LATTICE, f"solver.aero_stiffness={kind}"]))
             out = coupled.solve_coupled(model)
             wall = time.perf_counter() - t0
             hist = list(out.residual_history)
@@ -389,7 +392,7 @@ def study_small_alpha(s: Settings) -> dict:
 
     def attempt(a: float, x0):
         """One continuation step to alpha = a from shape x0 (None: from flat)."""
-        case = load_case(name, [f"flow.alpha_deg={a}", "solver.aero_stiffness=full"])
+        case = load_case(name, [PAPER_LATTICE, f"flow.alpha_deg={a}", "solver.aero_stiffness=full"])
         t0 = time.perf_counter()
         model, _ = build_aeroelastic(case)
         out = coupled.solve_coupled(model, x0, load_steps=1, max_halvings=0) if x0 is not None else \
@@ -427,7 +430,7 @@ def study_small_alpha(s: Settings) -> dict:
     flat = []
     for a in s.small_alpha_flat:
         for steps in (1, *s.small_alpha_load_steps):
-            case = load_case(name, [f"flow.alpha_deg={a}", "solver.aero_stiffness=full",
+            case = load_case(name, [PAPER_LATTICE, f"flow.alpha_deg={a}", "solver.aero_stiffness=full",
                                     "solver.max_iterations=40"])
             model, _ = build_aeroelastic(case)
             t0 = time.perf_counter()
@@ -437,7 +440,7 @@ def study_small_alpha(s: Settings) -> dict:
                          "CL": cl, "time": time.perf_counter() - t0, "reason": out.reason,
                          "last_residual": out.residual_history[-1] if out.residual_history else float("nan")})
     # the flat sheet at alpha = 0: an exact equilibrium (no circulation, no load); its tangent
-    case0 = load_case(name, ["flow.alpha_deg=0", "solver.aero_stiffness=full"])
+    case0 = load_case(name, [PAPER_LATTICE, "flow.alpha_deg=0", "solver.aero_stiffness=full"])
     K0, rel0 = coupled_tangent(case0, build_aeroelastic(case0)[1].nodes)
     model0, _ = build_aeroelastic(case0)
     r0, _, f0 = coupled.coupled_residual(model0, 1.0, coupled._InfluenceCache())(np.zeros(model0.structure.restraints.n_dof))
@@ -794,7 +797,7 @@ def run(settings: Settings, out: Path) -> dict:
     figures.append(plot_fig4(res["fig34"], img / "fig4_lift.png"))
     res["fig6"] = timed("Fig. 6", study_fig6, settings)
     figures.append(plot_fig6(res["fig6"], img / "fig6_lift_curves.png"))
-    res["fig7"] = timed("Fig. 7", lambda: solve(load_case("swept-wing-free-te", ["flow.alpha_deg=10"])))
+    res["fig7"] = timed("Fig. 7", lambda: solve(load_case("swept-wing-free-te", [PAPER_LATTICE, "flow.alpha_deg=10"])))
     figures.append(plot_fig7(res["fig7"], img / "fig7_stress_glyphs.png",
                              "Fig. 7: principal stresses, free-TE swept wing, AE 1e3, alpha 10 deg"))
     res["convergence"] = timed("convergence", study_convergence, settings)

@@ -11,6 +11,19 @@ Forces: Kutta-Joukowski on every bound segment with the local velocity at its mi
 force is shared equally by its two elements; free boundary segment (leading edge,
 tip) gives its element the normal part of its force and keeps the in-plane part (suction)
 as an edge force. Pressure jump of an element = its normal force / area.
+
+Two lattices (`Lattice.kind`, docs/vlm.md):
+  paper          the loops on the mesh itself, control points at the centroids.
+  quarter-chord  the loops on lattice nodes x_v = W x, a fixed linear map of the mesh
+                 nodes: every node moves a quarter of its downstream edge downstream
+                 (trailing-edge nodes extrapolate a quarter of their upstream edge), so
+                 each element obeys the 1/4-3/4 rule; nodes on free side edges (tips, a
+                 sail's foot) move a quarter of the edge-normal spacing inwards (the
+                 quarter-panel tip inset, Hough, J. Aircraft 10(5), 1973); control points
+                 sit in the middle of the element's cross-flow extent; the near-field drag
+                 is brought to the Trefftz drag by the leading-edge suction (see `loads`).
+                 Loads reach the mesh through W^T (virtual work: the work of the lattice
+                 loads on a lattice displacement W du equals that of the mesh loads on du).
 """
 from __future__ import annotations
 
@@ -20,8 +33,18 @@ import numpy as np
 import scipy.linalg
 import scipy.linalg.lapack
 
+import scipy.sparse as sp
+
 from . import kernels
 from .mesh import Mesh, MeshError
+
+LATTICES = ("quarter-chord", "paper")
+# Quarter-chord lattice geometry rules (docs/vlm.md): a node's downstream edge lies within
+# 45 deg of the local flow; a free side edge within 30 deg of it.
+_DOWNSTREAM_COS = float(np.cos(np.radians(45.0)))
+_SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
+# Smallest barycentric coordinate a shifted control point may have (keeps it inside slivers).
+_CP_MARGIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -43,6 +66,8 @@ class Lattice:
     element -1 when absent. seg_free (s,) True for free boundary segments (edge forces).
     te_nodes (t,): nodes that shed wake legs; leg_elem, leg_sign (t, 2).
     te_sides (k, 2): trailing-edge sides in their element's loop order; te_elem (k,).
+    kind: 'paper' or 'quarter-chord'; node_map: the sparse (n, n) map W from mesh nodes
+    to lattice nodes (None for the paper lattice: the lattice nodes are the mesh nodes).
     """
 
     triangles: np.ndarray
@@ -56,10 +81,25 @@ class Lattice:
     te_sides: np.ndarray
     te_elem: np.ndarray
     mirrors: tuple[Mirror, ...]
+    kind: str = "paper"
+    node_map: sp.csr_matrix | None = None
 
     @property
     def n_elements(self) -> int:
         return int(self.triangles.shape[0])
+
+    def lattice_nodes(self, x: np.ndarray) -> np.ndarray:
+        """Lattice node positions (n, 3) m for mesh node positions x (n, 3) m."""
+        return x if self.node_map is None else self.node_map @ x
+
+    def to_mesh(self, f: np.ndarray) -> np.ndarray:
+        """Nodal forces (n, 3) N on the lattice nodes -> the work-equivalent mesh forces."""
+        return f if self.node_map is None else self.node_map.T @ f
+
+    @property
+    def dof_map(self) -> sp.csr_matrix | None:
+        """W expanded to coordinates (3n, 3n): x_v.ravel() = dof_map @ x.ravel()."""
+        return None if self.node_map is None else sp.kron(self.node_map, sp.identity(3), format="csr")
 
 
 def mirrors_for(symmetry: str | None, water_plane_z: float | None) -> tuple[Mirror, ...]:
@@ -81,8 +121,13 @@ def mirrors_for(symmetry: str | None, water_plane_z: float | None) -> tuple[Mirr
 
 
 def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: str | None = None,
-                  water_plane_z: float | None = None) -> Lattice:
-    """Topology of the lattice on `mesh` with its Kutta edge given by a node-set name."""
+                  water_plane_z: float | None = None, kind: str = "paper",
+                  flow: np.ndarray | None = None) -> Lattice:
+    """Topology of the lattice on `mesh` with its Kutta edge given by a node-set name.
+    kind 'quarter-chord' needs `flow`, the onset velocity (n, 3) m/s at the mesh nodes
+    (or one (3,) vector), which decides the downstream direction of the lattice map."""
+    if kind not in LATTICES:
+        raise MeshError(f"unknown lattice {kind!r}; use one of {', '.join(LATTICES)}")
     if trailing_edge not in mesh.node_sets:
         raise MeshError(f"trailing edge set {trailing_edge!r} does not exist; "
                         f"known sets: {', '.join(sorted(mesh.node_sets))}")
@@ -141,13 +186,84 @@ def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: st
             leg_elem[i, leg_fill[i]] = e
             leg_sign[i, leg_fill[i]] = s
             leg_fill[i] += 1
+    node_map = None
+    if kind == "quarter-chord":
+        if flow is None:
+            raise MeshError("the quarter-chord lattice needs the onset flow direction at the mesh nodes")
+        node_map = quarter_chord_map(mesh, np.broadcast_to(np.asarray(flow, float), x.shape), seg_nodes,
+                                     seg_free, te_sides, on_plane)
     return Lattice(mesh.triangles, seg_nodes, seg_elem, seg_sign, seg_free, te_nodes, leg_elem, leg_sign,
-                   te_sides, te_elem, mirrors)
+                   te_sides, te_elem, mirrors, kind, node_map)
+
+
+def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_free: np.ndarray,
+                      te_sides: np.ndarray, on_plane: np.ndarray) -> sp.csr_matrix:
+    """The map W (n, n) from mesh to lattice nodes of the quarter-chord lattice.
+
+    Row p is e_p + 1/4 (e_q - e_p) for q the neighbour of p whose edge is most nearly
+    downstream (within 45 deg of the local flow t projected on the surface); a trailing-edge
+    node extrapolates instead, e_p - 1/4 (e_q - e_p) with q its most nearly upstream
+    neighbour. A node on a free side edge (a boundary edge within 30 deg of the flow that is
+    not a trailing edge: a wing tip, a sail's foot) adds 1/4 (e_r - e_p) with r its
+    neighbour most nearly normal to the edge. Nodes in a mirror plane move only towards
+    neighbours in the same plane. Rows sum to one, so W keeps rigid translations."""
+    x = mesh.nodes
+    n = mesh.n_nodes
+    edges = mesh.edges
+    nbr_a = np.concatenate([edges[:, 0], edges[:, 1]])
+    nbr_b = np.concatenate([edges[:, 1], edges[:, 0]])
+    order = np.argsort(nbr_a, kind="stable")
+    nbr_a, nbr_b = nbr_a[order], nbr_b[order]
+    start = np.searchsorted(nbr_a, np.arange(n + 1))
+    node_normal = np.zeros((n, 3))
+    np.add.at(node_normal, mesh.triangles.ravel(), np.repeat(mesh.normals * mesh.areas[:, None], 3, axis=0))
+    node_normal /= np.maximum(np.linalg.norm(node_normal, axis=1, keepdims=True), 1e-300)
+    t = flow - np.einsum("ij,ij->i", flow, node_normal)[:, None] * node_normal
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    is_te = np.zeros(n, bool)
+    is_te[te_sides.ravel()] = True
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.ones(n)]
+
+    def move(p: int, q: int, weight: float) -> None:
+        rows.extend([np.array([p, p])])
+        cols.extend([np.array([p, q])])
+        vals.extend([np.array([-weight, weight])])
+
+    for p in range(n):
+        nb = nbr_b[start[p]:start[p + 1]]
+        if on_plane[p]:
+            nb = nb[on_plane[nb]]
+        if not len(nb):
+            continue
+        d = x[nb] - x[p]
+        c = d @ t[p] / np.linalg.norm(d, axis=1)
+        k = int(np.argmin(c) if is_te[p] else np.argmax(c))
+        if abs(c[k]) > _DOWNSTREAM_COS:
+            move(p, int(nb[k]), -0.25 if is_te[p] else 0.25)
+    # free side edges: boundary segments roughly along the flow that shed no wake
+    te_keys = set(map(tuple, np.sort(te_sides, axis=1).tolist()))
+    side_edge: dict[int, np.ndarray] = {}
+    for a, b in seg_nodes[seg_free]:
+        if (min(a, b), max(a, b)) in te_keys:
+            continue
+        e = (x[b] - x[a]) / np.linalg.norm(x[b] - x[a])
+        if abs(e @ t[a]) >= _SIDE_EDGE_COS:
+            side_edge.setdefault(int(a), e)
+            side_edge.setdefault(int(b), e)
+    for p, e in side_edge.items():
+        nb = nbr_b[start[p]:start[p + 1]]
+        d = x[nb] - x[p]
+        c = np.abs(d @ e) / np.linalg.norm(d, axis=1)
+        k = int(np.argmin(c))
+        if c[k] < _DOWNSTREAM_COS:
+            move(p, int(nb[k]), 0.25)
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
 
 @dataclass(frozen=True, eq=False)
 class VLMSolution:
-    """Loads on one shape. Units: N, N.m, Pa, m^2/s."""
+    """Loads on one shape. Units: N, N.m, Pa, m^2/s. Geometry arrays (control points,
+    normals, areas, midpoint velocities) are those of the lattice nodes."""
 
     gamma: np.ndarray            # (m,) loop strengths
     segment_strength: np.ndarray  # (s,) bound segment strengths
@@ -162,6 +278,8 @@ class VLMSolution:
     areas: np.ndarray            # (m,)
     midpoint_velocity: np.ndarray  # (s, 3) local velocity at the bound-segment midpoints, m/s
     factors: tuple | None = None   # LU factors of the influence matrix (for derivatives)
+    lattice_nodes: np.ndarray | None = None  # (n, 3) m, where the loops lie
+    near_field_drag: float = float("nan")   # N, before the suction correction (= drag of `force` without it)
 
 
 def _images(points: np.ndarray, mirrors: tuple[Mirror, ...]):
@@ -169,9 +287,9 @@ def _images(points: np.ndarray, mirrors: tuple[Mirror, ...]):
         yield mi, points * np.asarray(mi.scale) + np.asarray(mi.offset)
 
 
-def _all_segments(lattice: Lattice, x: np.ndarray):
-    """Real and image bound segments: a, b (S, 3), their real-segment index (S,)."""
-    a, b = x[lattice.seg_nodes[:, 0]], x[lattice.seg_nodes[:, 1]]
+def _all_segments(lattice: Lattice, xv: np.ndarray):
+    """Real and image bound segments on lattice nodes xv: a, b (S, 3), real index (S,)."""
+    a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     A, B, idx = [a], [b], [np.arange(len(a))]
     for mi, ia in _images(a, lattice.mirrors):
         ib = b * np.asarray(mi.scale) + np.asarray(mi.offset)
@@ -181,9 +299,9 @@ def _all_segments(lattice: Lattice, x: np.ndarray):
     return np.vstack(A), np.vstack(B), np.concatenate(idx)
 
 
-def _all_legs(lattice: Lattice, x: np.ndarray, direction: np.ndarray):
+def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
     """Real and image wake legs: start (L, 3), unit direction (L, 3), real index, sign."""
-    p = x[lattice.te_nodes]
+    p = xv[lattice.te_nodes]
     P, U, idx, sgn = [p], [direction], [np.arange(len(p))], [np.ones(len(p))]
     for mi, ip in _images(p, lattice.mirrors):
         P.append(ip)
@@ -193,39 +311,70 @@ def _all_legs(lattice: Lattice, x: np.ndarray, direction: np.ndarray):
     return np.vstack(P), np.vstack(U), np.concatenate(idx), np.concatenate(sgn)
 
 
-def wake_directions(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
-    v = onset.velocity(x[lattice.te_nodes])
+def wake_directions(lattice: Lattice, xv: np.ndarray, onset) -> np.ndarray:
+    """Unit directions (t, 3) of the wake legs: the onset flow at their lattice nodes."""
+    v = onset.velocity(xv[lattice.te_nodes])
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
 def element_geometry(triangles: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Control points (centroids) (m, 3) m, unit normals (m, 3), areas (m,) m^2."""
+    """Centroids (m, 3) m, unit normals (m, 3), areas (m,) m^2."""
     p = x[triangles]
     cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     area = 0.5 * np.linalg.norm(cross, axis=1)
     return p.mean(axis=1), cross / (2.0 * area[:, None]), area
 
 
+def control_points(lattice: Lattice, xv: np.ndarray, onset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Control points (m, 3) m, unit normals (m, 3) and areas (m,) m^2 of the elements on
+    lattice nodes xv. Paper lattice: the centroids. Quarter-chord lattice: the centroid
+    moved across the flow to the middle of the element's cross-flow extent (the alternate
+    triangles of a strip then share the strip's mid line instead of sitting at 1/3 and
+    2/3 of it), kept inside the element with all barycentric coordinates >= 0.05."""
+    cp, nrm, area = element_geometry(lattice.triangles, xv)
+    if lattice.kind == "paper":
+        return cp, nrm, area
+    p = xv[lattice.triangles]
+    v = onset.velocity(cp)
+    t = v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    s = np.cross(nrm, t)                                          # in-plane, across the flow
+    ps = np.einsum("ikj,ij->ik", p - cp[:, None, :], s)
+    ds = 0.5 * (ps.max(axis=1) + ps.min(axis=1))
+    # barycentric coordinate i changes by ds (s . g_i), g_i = n x (side opposite i) / 2A
+    sides = np.stack([p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]], axis=1)
+    rate = ds[:, None] * np.einsum("ij,ikj->ik", s, np.cross(nrm[:, None, :], sides)) / (2.0 * area[:, None])
+    room = (1.0 / 3.0 - _CP_MARGIN) / np.maximum(-rate, 1e-300)
+    tau = np.minimum(1.0, np.where(rate < 0, room, np.inf).min(axis=1))
+    return cp + (tau * ds)[:, None] * s, nrm, area
+
+
 def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
-    """Aerodynamic influence matrix (m, m), 1/m: normal velocity at control point i per
-    unit loop strength of element j, images and wake included."""
-    cp, nrm, _ = element_geometry(lattice.triangles, x)
-    A, B, sidx = _all_segments(lattice, x)
-    P, U, lidx, lsgn = _all_legs(lattice, x, wake_directions(lattice, x, onset))
+    """Aerodynamic influence matrix (m, m), 1/m, for mesh node positions x (n, 3) m:
+    normal velocity at control point i per unit loop strength of element j, images and
+    wake included."""
+    xv = lattice.lattice_nodes(x)
+    cp, nrm, _ = control_points(lattice, xv, onset)
+    A, B, sidx = _all_segments(lattice, xv)
+    P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     with kernels.threads_for(len(cp) * (len(A) + len(P))):
         return kernels.influence_matrix(cp, nrm, A, B, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
                                         P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None])
 
 
+def rhs(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
+    """No-penetration right-hand side (m,) m/s: minus the onset's normal component at the
+    control points, for mesh node positions x."""
+    cp, nrm, _ = control_points(lattice, lattice.lattice_nodes(x), onset)
+    return -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
+
+
 def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
-    """Solve the lattice on node positions x (n, 3) m in the given onset (m/s), air
+    """Solve the lattice on mesh node positions x (n, 3) m in the given onset (m/s), air
     density rho (kg/m^3), and compute loads."""
-    cp, nrm, area = element_geometry(lattice.triangles, x)
-    aic = influence(lattice, x, onset)
-    rhs = -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
-    lu = factor(aic)
-    gamma = scipy.linalg.lu_solve(lu, rhs, check_finite=False)
-    return loads(lattice, x, onset, rho, gamma, cp=cp, normals=nrm, areas=area, factors=lu)
+    lu = factor(influence(lattice, x, onset))
+    gamma = scipy.linalg.lu_solve(lu, rhs(lattice, x, onset), check_finite=False)
+    return loads(lattice, x, onset, rho, gamma, factors=lu)
 
 
 def factor(aic: np.ndarray):
@@ -243,18 +392,24 @@ def factor(aic: np.ndarray):
     return lu, piv
 
 
-def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray, *, cp=None, normals=None,
-          areas=None, factors=None) -> VLMSolution:
-    """Segment forces, pressure jumps, totals and Trefftz drag for given loop strengths."""
-    if cp is None:
-        cp, normals, areas = element_geometry(lattice.triangles, x)
+def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray, *, factors=None) -> VLMSolution:
+    """Segment forces, pressure jumps, totals and Trefftz drag for loop strengths gamma on
+    mesh node positions x.
+
+    Quarter-chord lattice: the near-field drag of the triangular loops falls short of the
+    Trefftz drag by a fraction that does not vanish with refinement (docs/vlm.md); the
+    difference is added along the drag direction to the free segments that carry
+    leading-edge suction, in proportion to their suction, so that the force the membrane
+    feels has the far-field induced drag. `near_field_drag` keeps the uncorrected value."""
+    xv = lattice.lattice_nodes(x)
+    cp, normals, areas = control_points(lattice, xv, onset)
     g_pad = np.append(gamma, 0.0)  # element -1 -> strength 0
     seg_gamma = (lattice.seg_sign * g_pad[lattice.seg_elem]).sum(axis=1)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    u = wake_directions(lattice, x, onset)
-    A, B, sidx = _all_segments(lattice, x)
-    P, U, lidx, lsgn = _all_legs(lattice, x, u)
-    a, b = x[lattice.seg_nodes[:, 0]], x[lattice.seg_nodes[:, 1]]
+    u = wake_directions(lattice, xv, onset)
+    A, B, sidx = _all_segments(lattice, xv)
+    P, U, lidx, lsgn = _all_legs(lattice, xv, u)
+    a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     mid = 0.5 * (a + b)
     with kernels.threads_for(len(mid) * (len(A) + len(P))):
         induced = kernels.induced_velocity(mid, A, B, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn)
@@ -274,25 +429,52 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
         np.add.at(fn, e[has], share[has] * normal_part)
         free = has & lattice.seg_free
         edge_force[free] = f_seg[free] - normal_part[lattice.seg_free[has]][:, None] * normals[e[free]]
+    drag_t = trefftz_drag(lattice, xv, onset, rho, gamma, leg_gamma)
+    vref = onset.reference_velocity
+    d = vref / np.linalg.norm(vref)
+    near = float(f_seg.sum(axis=0) @ d)
+    if lattice.kind == "quarter-chord":
+        suction = np.where(lattice.seg_free, np.maximum(0.0, -(edge_force @ d)), 0.0)
+        if suction.sum() > 0:
+            extra = np.outer((drag_t - near) * suction / suction.sum(), d)
+            edge_force = edge_force + extra
+            f_seg = f_seg + extra
     pressure_jump = fn / areas
     force = f_seg.sum(axis=0)
     moment = np.cross(mid, f_seg).sum(axis=0)
-    drag_t = trefftz_drag(lattice, x, onset, rho, gamma, leg_gamma)
     return VLMSolution(gamma, seg_gamma, f_seg, pressure_jump, edge_force, force, moment, drag_t, cp, normals,
-                       areas, vel, factors)
+                       areas, vel, factors, xv, near)
+
+
+def nodal_forces(lattice: Lattice, sol: VLMSolution) -> np.ndarray:
+    """Mesh nodal forces (n, 3) N of a solution: each element's normal force in thirds on
+    its lattice nodes, each free segment's edge force in halves on its two, then to the
+    mesh through W^T (rows of W sum to one, so the total is kept). The in-plane part of
+    interior segments' forces, a fraction of a per cent of the total, is not carried."""
+    xv = sol.lattice_nodes
+    f = np.zeros_like(xv)
+    fe = (sol.pressure_jump * sol.areas)[:, None] * sol.normals / 3.0
+    for k in range(3):
+        np.add.at(f, lattice.triangles[:, k], fe)
+    free = lattice.seg_free
+    for k in range(2):
+        np.add.at(f, lattice.seg_nodes[free, k], 0.5 * sol.edge_force[free])
+    return lattice.to_mesh(f)
 
 
 def induced_at(lattice: Lattice, x: np.ndarray, onset, sol: VLMSolution, points: np.ndarray) -> np.ndarray:
-    """Velocity (p, 3) m/s induced at points (p, 3) by the solved lattice (images and wake)."""
+    """Velocity (p, 3) m/s induced at points (p, 3) by the solved lattice (images and wake)
+    on mesh node positions x."""
+    xv = lattice.lattice_nodes(x)
     g_pad = np.append(sol.gamma, 0.0)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    A, B, sidx = _all_segments(lattice, x)
-    P, U, lidx, lsgn = _all_legs(lattice, x, wake_directions(lattice, x, onset))
+    A, B, sidx = _all_segments(lattice, xv)
+    P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     with kernels.threads_for(len(points) * (len(A) + len(P))):
         return kernels.induced_velocity(points, A, B, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn)
 
 
-def trefftz_drag(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
+def trefftz_drag(lattice: Lattice, xv: np.ndarray, onset, rho: float, gamma: np.ndarray,
                  leg_gamma: np.ndarray) -> float:
     """Far-field induced drag, N: the wake legs seen far downstream as 2-D point vortices in
     the plane normal to the reference onset; each trailing-edge side is a strip of the
@@ -300,13 +482,13 @@ def trefftz_drag(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.n
     with w the 2-D induced velocity at the strip midpoint (Katz & Plotkin 2001, 12.3)."""
     vref = onset.reference_velocity
     d = vref / np.linalg.norm(vref)
-    p = x[lattice.te_nodes]
+    p = xv[lattice.te_nodes]
     P, G = [p], [leg_gamma]
     for mi, ip in _images(p, lattice.mirrors):
         P.append(ip)
         G.append(-leg_gamma if mi.odd else leg_gamma)
     P, G = np.vstack(P), np.concatenate(G)
-    a, b = x[lattice.te_sides[:, 0]], x[lattice.te_sides[:, 1]]
+    a, b = xv[lattice.te_sides[:, 0]], xv[lattice.te_sides[:, 1]]
     mid = 0.5 * (a + b)
     r = mid[:, None, :] - P[None, :, :]
     r -= (r @ d)[..., None] * d               # perpendicular to the wake direction

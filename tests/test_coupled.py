@@ -6,8 +6,9 @@ import pytest
 
 from membrane_core.analysis import build_aeroelastic, solve, solve_rigid
 from membrane_core.case import load_case
-from membrane_core.coupled import (_InfluenceCache, aero_jacobian_lattice_part, aero_solution, edge_nodal_forces,
-                                   lattice_load_stiffness, solve_coupled)
+from membrane_core import vlm
+from membrane_core.coupled import (_InfluenceCache, aero_jacobian_lattice_part, aero_load_stiffness, aero_solution,
+                                   edge_nodal_forces, lattice_load_stiffness, solve_coupled)
 from membrane_core.flow import boat_axes
 from membrane_core.loads import pressure_forces
 from membrane_core.membrane import SparsePattern, assemble_vector, element_dofs
@@ -70,9 +71,10 @@ def test_boat_axes_signs():
 
 # ---------------------------------------------------------------- aerodynamic stiffness
 
-@pytest.fixture(scope="module")
-def cambered_sail():
-    model, mesh = build_aeroelastic(load_case("triangular-sail", ["mesh.divisions=[4]"]))
+@pytest.fixture(scope="module", params=["paper", "quarter-chord"])
+def cambered_sail(request):
+    model, mesh = build_aeroelastic(load_case("triangular-sail", ["mesh.divisions=[4]",
+                                                                  f"aero.lattice={request.param}"]))
     x = mesh.nodes.copy()
     x[:, 2] += 0.02 * np.sin(np.pi * x[:, 0]) * np.sin(np.pi * x[:, 1])   # a cambered state
     return model, mesh, x
@@ -106,24 +108,28 @@ def lattice_nodal_loads(model, x, gamma_seg, v_mid):
 
 
 def test_lattice_load_stiffness_is_the_exact_frozen_strength_derivative(cambered_sail):
+    # On the lattice nodes x_v = W x; the mesh loads are W^T f(W x), so their derivative
+    # is W^T K W (W = identity for the paper lattice).
     model, mesh, x = cambered_sail
+    lat = model.lattice
     sol = aero_solution(model, x, _InfluenceCache())
-    ref = lattice_nodal_loads(model, x, sol.segment_strength, sol.midpoint_velocity)
-    tri = mesh.triangles
-    fp, _ = pressure_forces(tri, x, sol.pressure_jump, tangent=False)
-    direct = assemble_vector(element_dofs(tri), fp, x.size) + edge_nodal_forces(
-        model.lattice, mesh.n_nodes, sol.edge_force).ravel()
-    np.testing.assert_allclose(ref, direct, rtol=0, atol=1e-12 * np.abs(direct).max())
-    pattern = SparsePattern.from_blocks([element_dofs(tri)], x.size)
-    K = pattern.assemble([lattice_load_stiffness(model, x, sol)]).toarray()
+    W = lat.node_map.toarray() if lat.node_map is not None else np.eye(mesh.n_nodes)
+
+    def mesh_loads(xm):
+        f = lattice_nodal_loads(model, W @ xm, sol.segment_strength, sol.midpoint_velocity)
+        return (W.T @ f.reshape(-1, 3)).ravel()
+
+    if lat.kind == "paper":   # the quarter-chord loads add the (frozen) suction correction
+        np.testing.assert_allclose(mesh_loads(x), vlm.nodal_forces(lat, sol).ravel(), rtol=0,
+                                   atol=1e-12 * np.abs(mesh_loads(x)).max())
+    K = aero_load_stiffness(model, model.structure, sol, 1.0, "full").toarray()
     h = 1e-6
     fd = np.zeros_like(K)
     for k in range(x.size):
         xp, xm = x.ravel().copy(), x.ravel().copy()
         xp[k] += h
         xm[k] -= h
-        fd[:, k] = (lattice_nodal_loads(model, xp.reshape(-1, 3), sol.segment_strength, sol.midpoint_velocity)
-                    - lattice_nodal_loads(model, xm.reshape(-1, 3), sol.segment_strength, sol.midpoint_velocity)) / (2 * h)
+        fd[:, k] = (mesh_loads(xp.reshape(-1, 3)) - mesh_loads(xm.reshape(-1, 3))) / (2 * h)
     assert np.linalg.norm(K - fd) / np.linalg.norm(fd) < 1e-6
 
 
@@ -140,9 +146,7 @@ def test_full_aerodynamic_stiffness_against_finite_differences(cambered_sail):
     def loads(xf):
         xf = xf.reshape(-1, 3)
         sol = aero_solution(model, xf, _InfluenceCache())
-        fp, _ = pressure_forces(tri, xf, sol.pressure_jump, tangent=False)
-        return assemble_vector(element_dofs(tri), fp, n3) + edge_nodal_forces(
-            model.lattice, mesh.n_nodes, sol.edge_force).ravel(), sol
+        return vlm.nodal_forces(model.lattice, sol).ravel(), sol
 
     f0, sol = loads(x.ravel())
     h = 1e-6
@@ -152,15 +156,16 @@ def test_full_aerodynamic_stiffness_against_finite_differences(cambered_sail):
         xp[k] += h
         xm[k] -= h
         fd[:, k] = (loads(xp)[0] - loads(xm)[0]) / (2 * h)
-    pattern = SparsePattern.from_blocks([element_dofs(tri)], n3)
-    full = pattern.assemble([lattice_load_stiffness(model, x, sol)]).toarray() + aero_jacobian_lattice_part(model, x, sol)
-    _, Kp = pressure_forces(tri, x, sol.pressure_jump, tangent=True)
-    follower = pattern.assemble([Kp]).toarray()
+    st = model.structure
+    full = aero_load_stiffness(model, st, sol, 1.0, "full").toarray() + aero_jacobian_lattice_part(model, x, sol)
+    follower = aero_load_stiffness(model, st, sol, 1.0, "follower").toarray()
     z = np.arange(2, n3, 3)
     err = lambda J, idx=slice(None): np.linalg.norm((J - fd)[np.ix_(idx, idx)] if not isinstance(idx, slice)
                                                     else J - fd) / np.linalg.norm(fd if isinstance(idx, slice)
                                                                                   else fd[np.ix_(idx, idx)])
-    assert err(full, z) < 0.10
+    # The quarter-chord lattice's tangent also omits the change of its suction correction
+    # (vlm.loads): measured 11.5 % on the normal-normal block, 15 % allowed for it.
+    assert err(full, z) < (0.10 if model.lattice.kind == "paper" else 0.15)
     assert err(full) < 0.35
     assert err(full) < 0.5 * err(follower)
 

@@ -27,8 +27,10 @@ def coefficients(mesh: Mesh, alpha_deg: float, symmetry: str | None = "y=0", ons
 def test_table1_triangular_lattice(divisions, cl_alpha, cdi_cl2):
     # Jackson & Christie 1987, Table 1, triangular-lattice rows: lift slope per degree and
     # near-field induced drag CDi/CL^2 on the 45-deg, taper-0, AR-4.5 arrow wing. The
-    # built-in case uses the 'uniform' layout: N x M triangles (32, 60), as the paper's.
-    result = solve_rigid(load_case("arrow-wing", [f"mesh.divisions={list(divisions)}", "flow.alpha_deg=2"]))
+    # built-in case uses the 'uniform' layout: N x M triangles (32, 60), as the paper's,
+    # and the paper's lattice (aero.lattice = "paper").
+    result = solve_rigid(load_case("arrow-wing", [f"mesh.divisions={list(divisions)}", "flow.alpha_deg=2",
+                                                  "aero.lattice=paper"]))
     assert result.mesh.n_elements == divisions[0] * divisions[1]
     assert result.CL / 2.0 == pytest.approx(cl_alpha, rel=0.02)
     assert result.CDi / result.CL**2 == pytest.approx(cdi_cl2, rel=0.10)
