@@ -328,9 +328,11 @@ def element_geometry(triangles: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, 
 def control_points(lattice: Lattice, xv: np.ndarray, onset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Control points (m, 3) m, unit normals (m, 3) and areas (m,) m^2 of the elements on
     lattice nodes xv. Paper lattice: the centroids. Quarter-chord lattice: the centroid
-    moved across the flow to the middle of the element's cross-flow extent (the alternate
-    triangles of a strip then share the strip's mid line instead of sitting at 1/3 and
-    2/3 of it), kept inside the element with all barycentric coordinates >= 0.05."""
+    moved along the element's most cross-flow side until it sits in the middle of the
+    element's cross-flow extent (the alternate triangles of a strip then share the strip's
+    mid line instead of sitting at 1/3 and 2/3 of it; moving along that side, not straight
+    across the flow, keeps the distance to a swept leading edge), kept inside the element
+    with all barycentric coordinates >= 0.05."""
     cp, nrm, area = element_geometry(lattice.triangles, xv)
     if lattice.kind == "paper":
         return cp, nrm, area
@@ -341,12 +343,16 @@ def control_points(lattice: Lattice, xv: np.ndarray, onset) -> tuple[np.ndarray,
     s = np.cross(nrm, t)                                          # in-plane, across the flow
     ps = np.einsum("ikj,ij->ik", p - cp[:, None, :], s)
     ds = 0.5 * (ps.max(axis=1) + ps.min(axis=1))
-    # barycentric coordinate i changes by ds (s . g_i), g_i = n x (side opposite i) / 2A
     sides = np.stack([p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]], axis=1)
-    rate = ds[:, None] * np.einsum("ij,ikj->ik", s, np.cross(nrm[:, None, :], sides)) / (2.0 * area[:, None])
+    across = np.abs(np.einsum("ikj,ij->ik", sides, s)) / np.linalg.norm(sides, axis=2)
+    bound = sides[np.arange(len(cp)), np.argmax(across, axis=1)]
+    bound /= np.linalg.norm(bound, axis=1, keepdims=True)
+    shift = (ds / np.einsum("ij,ij->i", bound, s))[:, None] * bound
+    # barycentric coordinate i changes by shift . g_i, g_i = n x (side opposite i) / 2A
+    rate = np.einsum("ij,ikj->ik", shift, np.cross(nrm[:, None, :], sides)) / (2.0 * area[:, None])
     room = (1.0 / 3.0 - _CP_MARGIN) / np.maximum(-rate, 1e-300)
     tau = np.minimum(1.0, np.where(rate < 0, room, np.inf).min(axis=1))
-    return cp + (tau * ds)[:, None] * s, nrm, area
+    return cp + tau[:, None] * shift, nrm, area
 
 
 def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:

@@ -129,9 +129,14 @@ def test_in_process_rows_columns_and_warm_starts(reference_csv):
     assert all(x["status"] == "converged" for x in r)
     cl = [float(x["CL"]) for x in r]
     assert all(b > a for a, b in zip(cl, cl[1:]))
-    # warm starts: the neighbours converge in fewer Newton iterations than the cold first point
+    # warm starts: each neighbour converges in no more Newton iterations than a cold solve
+    # of the same point, and the chain as a whole in fewer
+    from membrane_core.analysis import solve as cold_solve
+    from membrane_core.case import load_case
     its = [int(x["iterations"]) for x in r]
-    assert max(its[1:]) < its[0]
+    cold = [cold_solve(load_case(CASE, FAST + [f"flow.alpha_deg={a}"])).iterations for a in ALPHA["flow.alpha_deg"]]
+    assert all(w <= c for w, c in zip(its[1:], cold[1:])), (its, cold)
+    assert sum(its[1:]) < sum(cold[1:]), (its, cold)
     # full precision: the CSV round-trips the solve JSON floats
     from membrane_core.analysis import solve
     from membrane_core.case import load_case

@@ -6,7 +6,7 @@ import pytest
 
 from membrane_core import vlm
 from membrane_core.analysis import solve_rigid
-from membrane_core.case import load_case
+from membrane_core.case import CaseError, load_case
 from membrane_core.flow import UniformOnset, wing_axes, wing_onset
 from membrane_core.mesh import Mesh, loft, mirrored, planform, validate
 
@@ -159,3 +159,109 @@ def test_trefftz_and_near_field_drag_both_converge():
     gap = np.abs(near / far - 1)
     assert np.all(np.diff(gap) < 0)
     assert gap[-1] < 0.05
+
+
+# ------------------------------------------------------------ the quarter-chord lattice
+
+def _ellipse(n_chord: int, n_span: int):
+    """AR-8 elliptic half wing (semispan 4, root chord 32/(8 pi)), quarter-chord line
+    straight, spanwise stations clustered towards the tip (eta = sin(pi t / 2))."""
+    b, c0 = 8.0, 4.0 / np.pi
+    y = 0.5 * b * np.sin(0.5 * np.pi * np.linspace(0.0, 1.0, n_span + 1))
+    c = c0 * np.sqrt(np.maximum(1.0 - (2.0 * y / b) ** 2, 0.0))
+    zero = np.zeros_like(y)
+    return loft(np.column_stack([c0 / 4 - c / 4, y, zero]), np.column_stack([c0 / 4 + 3 * c / 4, y, zero]), n_chord)
+
+
+def quarter_chord(mesh: Mesh, alpha_deg: float = 2.0, symmetry: str | None = "y=0"):
+    onset = wing_onset(1.0, alpha_deg)
+    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind="quarter-chord",
+                            flow=onset.velocity(mesh.nodes))
+    sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
+    drag_dir, lift_dir = wing_axes(onset.reference_velocity)
+    qs = 0.5 * mesh.areas.sum()
+    return sol.force @ lift_dir / qs, sol.force @ drag_dir / qs, sol.trefftz_drag / qs, sol, lat
+
+
+@pytest.mark.parametrize("divisions", [(6, 36), (8, 48)])
+def test_quarter_chord_rectangular_wing_matches_avl(divisions):
+    # AVL 3.x core (optvl 2.5), rectangular AR-6 half wing: CL_alpha = 0.07334/deg. The
+    # quarter-chord lattice at 432 and 768 triangles: 0.07317 and 0.07321 (-0.2 %).
+    mesh = planform([[0, 0, 0], [1, 0, 0], [1, 3, 0], [0, 3, 0]], divisions, span_grading="cosine")
+    assert mesh.n_elements <= 1000
+    cl, _, _, _, _ = quarter_chord(mesh)
+    assert cl / 2.0 == pytest.approx(0.07334, rel=0.01)
+
+
+@pytest.mark.parametrize("divisions", [(6, 30), (8, 40)])
+def test_quarter_chord_elliptic_wing_matches_avl_and_lifting_line(divisions):
+    # AR-8 elliptic wing: AVL's converged CL_alpha is about 0.0836/deg; lifting-line theory
+    # gives the Trefftz CDi/CL^2 = 1/(pi AR) = 0.03979 (e = 1). Measured at 230 and 408
+    # triangles: CL_alpha 0.08350, 0.08315; CDi/CL^2 0.03904, 0.03926 (-1.9 %, -1.3 %).
+    mesh = _ellipse(*divisions)
+    cl, cdi, cdt, sol, _ = quarter_chord(mesh)
+    assert cl / 2.0 == pytest.approx(0.0836, rel=0.01)
+    assert cdt / cl**2 == pytest.approx(1.0 / (np.pi * 8.0), rel=0.02)
+    # the near-field drag the membrane feels is the far-field one (vlm.loads)
+    assert cdi == pytest.approx(cdt, rel=1e-9)
+
+
+def test_quarter_chord_lift_slope_converges_at_its_observed_order():
+    # Rectangular AR-6 half wing, divisions (3k, 6k), k = 1, 2, 4, 8 (36 .. 2304
+    # triangles): successive changes of CL_alpha fall as N^-0.61 and N^-0.52, against
+    # N^-0.37 for the paper's lattice (docs/vlm.md); the fitted order is pinned at 0.55 +- 0.1.
+    n, cla = [], []
+    for k in (1, 2, 4, 8):
+        mesh = planform([[0, 0, 0], [1, 0, 0], [1, 3, 0], [0, 3, 0]], (3 * k, 6 * k))
+        n.append(mesh.n_elements)
+        cla.append(quarter_chord(mesh)[0] / 2.0)
+    order = -np.polyfit(np.log(n[:-1]), np.log(np.abs(np.diff(cla))), 1)[0]
+    assert order == pytest.approx(0.55, abs=0.1)
+    assert cla[-1] == pytest.approx(0.07334, rel=0.002)      # AVL, as above
+
+
+def test_quarter_chord_loads_reach_the_mesh_with_the_same_total():
+    # W has rows summing to one, so the mesh nodal forces W^T f_v add up to the lattice
+    # force (less the in-plane part of interior segments, which is not carried).
+    mesh = planform(RECT, (6, 16))
+    _, _, _, sol, lat = quarter_chord(mesh, 4.0)
+    f = vlm.nodal_forces(lat, sol)
+    np.testing.assert_allclose(f.sum(axis=0), sol.force, rtol=0, atol=1e-2 * np.linalg.norm(sol.force))
+    np.testing.assert_allclose(np.asarray(lat.node_map.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+
+
+def test_quarter_chord_half_wing_equals_full_wing():
+    # Mirror image vs the mirrored mesh, as for the paper lattice.
+    half = planform(RECT, (4, 8))
+    cl_h, cd_h, cdt_h, _, _ = quarter_chord(half, 3.0)
+    full = mirrored(half)
+    cl_f, cd_f, cdt_f, _, _ = quarter_chord(full, 3.0, symmetry=None)
+    assert cl_f == pytest.approx(cl_h, rel=1e-9)
+    assert cdt_f == pytest.approx(cdt_h, rel=1e-9)
+
+
+def test_sideslip_with_a_symmetry_image_is_refused():
+    # A y=0 image models a symmetric half; sideslip makes the flow cross the plane.
+    with pytest.raises(CaseError, match="beta_deg = 5.*mirror plane"):
+        solve_rigid(load_case("arrow-wing", ["flow.beta_deg=5"]))
+
+
+def test_flow_through_the_water_plane_is_refused():
+    # A wing-frame case with a water plane and an incidence from alpha: the onset flow
+    # crosses the plane, the image would be wrong.
+    with pytest.raises(CaseError, match="water_plane_z with \\[flow\\] alpha_deg = 5"):
+        solve_rigid(load_case("rectangular-wing", ["aero.water_plane_z=-1.0", "flow.alpha_deg=5"]))
+
+
+def test_port_tack_lift_is_positive_and_mirrors_starboard():
+    # README: lift is positive for a drawing sail on either tack. The mainsail mirrored
+    # about the centreplane (boom to starboard) at AWA -35 is the +35 sail seen in a
+    # mirror: the same CL, drive and lift; side force and heeling moment reversed.
+    star = solve_rigid(load_case("mainsail", ["mesh.divisions=[6]"]))
+    port = solve_rigid(load_case("mainsail", ["mesh.divisions=[6]", "flow.awa_deg=-35",
+                                              "mesh.corners=[[0,0,1.8],[-4.3467,-1.1647,1.8],[0,0,14.8]]"]))
+    assert star.CL > 0 and port.CL == pytest.approx(star.CL, rel=1e-9)
+    assert port.lift == pytest.approx(star.lift, rel=1e-9)
+    assert port.extra["drive"] == pytest.approx(star.extra["drive"], rel=1e-9)
+    assert port.extra["side"] == pytest.approx(-star.extra["side"], rel=1e-9)
+    assert port.extra["heel_moment"] == pytest.approx(-star.extra["heel_moment"], rel=1e-9)
