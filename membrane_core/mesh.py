@@ -6,11 +6,17 @@ elements, so structure and aerodynamics share nodes (Jackson & Christie 1987, se
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+
+
+#: coordinates beyond this (m) are refused: no membrane is 1000 km across, and squares of
+#: such numbers overflow the area and collinearity tests
+MAX_COORDINATE = 1e6
 
 
 class MeshError(ValueError):
@@ -130,13 +136,18 @@ def element_areas(nodes: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- validation
 
-def validate(nodes, triangles, node_sets=None, source: str = "mesh") -> Mesh:
+def validate(nodes, triangles, node_sets=None, source: str = "mesh", *,
+             node_label=None, element_label=None) -> Mesh:
     """Check a mesh and return it with consistent orientation.
 
     Errors (MeshError naming the element or node): non-finite coordinates, bad indices,
     degenerate or duplicate triangles, non-manifold edges, unreferenced nodes, a
     non-orientable surface. Inconsistent orientation is fixed, not reported.
+    node_label(i) / element_label(k) name node i / triangle k in messages (default
+    "node i" / "triangle k", 0-based); a mesh file passes labels in the file's numbering.
     """
+    node_label = node_label or (lambda i: f"node {i}")
+    element_label = element_label or (lambda k: f"triangle {k}")
     nodes = np.asarray(nodes, dtype=float)
     triangles = np.asarray(triangles)
     if nodes.ndim != 2 or nodes.shape[1] != 3 or len(nodes) < 3:
@@ -149,42 +160,52 @@ def validate(nodes, triangles, node_sets=None, source: str = "mesh") -> Mesh:
     triangles = triangles.astype(np.int64)
     bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
     if bad.size:
-        raise MeshError(f"{source}: node {bad[0]} has a non-finite coordinate {nodes[bad[0]].tolist()}")
+        raise MeshError(f"{source}: {node_label(int(bad[0]))} has a non-finite coordinate {nodes[bad[0]].tolist()}; "
+                        "fix its coordinates")
     out = np.flatnonzero((triangles < 0).any(axis=1) | (triangles >= len(nodes)).any(axis=1))
     if out.size:
         raise MeshError(
-            f"{source}: triangle {out[0]} refers to node {triangles[out[0]].tolist()} outside 0..{len(nodes) - 1}"
+            f"{source}: {element_label(int(out[0]))} refers to node {triangles[out[0]].tolist()} outside "
+            f"0..{len(nodes) - 1}"
         )
     rep = np.flatnonzero((triangles[:, 0] == triangles[:, 1]) | (triangles[:, 1] == triangles[:, 2])
                          | (triangles[:, 0] == triangles[:, 2]))
     if rep.size:
-        raise MeshError(f"{source}: triangle {rep[0]} repeats a node {triangles[rep[0]].tolist()} (degenerate)")
+        raise MeshError(f"{source}: {element_label(int(rep[0]))} repeats a node "
+                        f"({_nodes_text(triangles[rep[0]], node_label)}; degenerate); remove it")
     extent = float(np.ptp(nodes, axis=0).max()) or 1.0
+    far = float(np.abs(nodes).max())
+    if far > MAX_COORDINATE:
+        raise MeshError(f"{source}: a node lies {far:.3g} m from the origin (more than {MAX_COORDINATE:.0e} m); "
+                        "coordinates are metres: rescale the mesh")
     areas = element_areas(nodes, triangles)
-    tiny = np.flatnonzero(areas <= 1e-12 * extent**2)
+    tiny = np.flatnonzero(~(areas > 1e-12 * extent**2))
     if tiny.size:
         raise MeshError(
-            f"{source}: triangle {tiny[0]} (nodes {triangles[tiny[0]].tolist()}) has zero area (degenerate); "
-            "remove it or fix its nodes"
+            f"{source}: {element_label(int(tiny[0]))} ({_nodes_text(triangles[tiny[0]], node_label)}) "
+            "has zero area (degenerate); remove it or fix its nodes"
         )
     key = np.sort(triangles, axis=1)
     _, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
     if (counts > 1).any():
         dup = key[first[counts > 1][0]]
         ids = np.flatnonzero((key == dup).all(axis=1))
-        raise MeshError(f"{source}: triangles {ids[0]} and {ids[1]} are duplicates (nodes {dup.tolist()})")
+        raise MeshError(f"{source}: {element_label(int(ids[0]))} and {element_label(int(ids[1]))} are duplicates "
+                        f"({_nodes_text(dup, node_label)}); remove one")
     used = np.zeros(len(nodes), bool)
     used[triangles.ravel()] = True
     if not used.all():
         raise MeshError(
-            f"{source}: node {np.flatnonzero(~used)[0]} is not used by any triangle (unreferenced); remove it"
+            f"{source}: {node_label(int(np.flatnonzero(~used)[0]))} is not used by any triangle (unreferenced); "
+            "remove it"
         )
     mesh = Mesh(nodes, triangles, {})
     valence = mesh.edge_valence
     if (valence > 2).any():
         e = mesh.edges[np.flatnonzero(valence > 2)[0]]
-        raise MeshError(f"{source}: edge {e.tolist()} is shared by more than two triangles (non-manifold)")
-    triangles = _orient(mesh, source)
+        raise MeshError(f"{source}: the edge between {_nodes_text(e, node_label)} is shared by more than two "
+                        "triangles (non-manifold)")
+    triangles = _orient(mesh, source, element_label)
     sets = {}
     for name, idx in (node_sets or {}).items():
         idx = np.unique(np.asarray(idx, dtype=np.int64))
@@ -194,7 +215,11 @@ def validate(nodes, triangles, node_sets=None, source: str = "mesh") -> Mesh:
     return Mesh(nodes, triangles, sets)
 
 
-def _orient(mesh: Mesh, source: str) -> np.ndarray:
+def _nodes_text(idx, node_label) -> str:
+    return ", ".join(node_label(int(i)) for i in idx)
+
+
+def _orient(mesh: Mesh, source: str, element_label=None) -> np.ndarray:
     """Flip triangles so every interior edge is walked in opposite directions by its two
     triangles; then orient each connected piece so its summed normal points along the
     positive direction of its largest component."""
@@ -227,7 +252,8 @@ def _orient(mesh: Mesh, source: str) -> np.ndarray:
                     stack.append(u)
                     piece.append(u)
                 elif flip[u] != want:
-                    raise MeshError(f"{source}: the surface is not orientable (near triangle {u}); "
+                    near = element_label(int(u)) if element_label else f"triangle {u}"
+                    raise MeshError(f"{source}: the surface is not orientable (near {near}); "
                                     "a membrane must have two sides")
         piece = np.array(piece)
         signed = np.where(flip[piece] == 1, -1.0, 1.0)[:, None] * cross[piece]
@@ -284,6 +310,9 @@ def planform(corners: Sequence[Sequence[float]], divisions: Sequence[int], *,
         c = np.vstack([c, c[2]])
     if c.shape != (4, 3) or not np.isfinite(c).all():
         raise MeshError(f"corners must be 3 or 4 finite points [x, y, z], got {np.asarray(corners).tolist()}")
+    if np.abs(c).max() > MAX_COORDINATE:
+        raise MeshError(f"corners lie {np.abs(c).max():.3g} m from the origin (more than {MAX_COORDINATE:.0e} m); "
+                        "coordinates are metres")
     div = [int(d) for d in divisions]
     if len(div) == 1:
         div = div * 2
@@ -421,36 +450,196 @@ def mirrored(mesh: Mesh, axis: int = 1) -> Mesh:
 
 
 def read_mesh(path: str | Path) -> Mesh:
-    """Read any triangle mesh meshio understands (.msh, .vtu, .obj, .stl, .ply, ...)."""
+    """Read a surface mesh file (.obj by its own reader; .msh, .vtu, .ply, .stl, ... by
+    meshio), keeping the file's vertex numbering.
+
+    Node numbers are 0-based positions in the file's vertex list, so a case's
+    ``nodes = [...]`` set and every message name the file's vertices: node k is OBJ
+    vertex k + 1 (OBJ counts from 1; messages give both), the (k+1)-th point of a VTU,
+    PLY or Gmsh file. STL repeats the vertices of every facet; they are merged, node k
+    being the k-th distinct vertex in facet order. Quads and other polygons are split
+    into triangles by a fan from their first vertex (a b c d -> a b c, a c d); lines and
+    points (a Gmsh file's boundary entities) are skipped; volume or higher-order cells
+    are refused. A vertex no face uses is refused (removing it would renumber the rest),
+    and so are two coincident vertices outside STL (the surface would be cut there).
+    """
     path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"{path}: mesh file not found")
+    if path.suffix.lower() == ".obj":
+        points, faces = _read_obj(path)
+        kind, base = "OBJ", 1
+    else:
+        points, faces, kind = _read_meshio(path)
+        base = 0
+    stl = kind == "STL"
+    if stl:  # STL duplicates every vertex: merge them, numbered by first appearance
+        points, faces = _merge_coincident(points, faces)
+    triangles, source_face, n_sides = _triangulate(faces)
+    def node_label(i: int) -> str:
+        return f"vertex {i + 1}" if kind == "OBJ" else f"node {i}"
+
+    def element_label(k: int) -> str:
+        f, n = int(source_face[k]), int(n_sides[k])
+        what = {"OBJ": "face", "STL": "facet"}.get(kind, "cell")
+        return f"{what} {f + base}" + (f" (a {n}-sided polygon, split into triangles)" if n > 3 else "")
+
+    try:
+        if len(points) and not np.isfinite(points).all():
+            i = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+            raise MeshError(f"{path}: {node_label(i)} has a non-finite coordinate {points[i].tolist()}; "
+                            "fix its coordinates")
+        if not stl and len(points) > 1 and triangles.size:
+            _refuse_coincident(path, points, node_label)
+        return validate(points, triangles, source=str(path), node_label=node_label, element_label=element_label)
+    except MeshError as exc:
+        raise MeshError(f"{exc} {NUMBERING[kind if kind in NUMBERING else 'other']}") from None
+
+
+#: how messages about a mesh file number its vertices and faces
+NUMBERING = {
+    "OBJ": "(OBJ numbering: vertices and faces count from 1; node k of a case file is vertex k+1)",
+    "STL": "(numbering from 0: nodes are the distinct STL vertices in facet order, facets in file order)",
+    "other": "(numbering from 0, in the file's order: node k is the file's point k, cell k its cell k)",
+}
+
+
+def _read_obj(path: Path) -> tuple[np.ndarray, list[list[int]]]:
+    """Vertices (n, 3) and faces (0-based vertex lists) of a Wavefront OBJ file. Face
+    indices may be v, v/vt, v/vt/vn or v//vn, negative ones count back from the last
+    vertex; texture, normal, group and material lines are ignored."""
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise MeshError(f"{path}: not a text OBJ file (byte {exc.start} is not UTF-8); export it as text OBJ") \
+            from None
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    verts: list[list[float]] = []
+    faces: list[list[int]] = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        parts = line.split("#", 1)[0].split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            try:
+                xyz = [float(t) for t in parts[1:4]]
+            except ValueError:
+                xyz = []
+            if len(xyz) != 3:
+                raise MeshError(f"{path}: line {lineno}: vertex {len(verts) + 1} needs three numbers x y z, "
+                                f"got {line.strip()[:60]!r}")
+            verts.append(xyz)
+        elif parts[0] == "f":
+            face = []
+            for t in parts[1:]:
+                head = t.split("/", 1)[0]
+                try:
+                    k = int(head)
+                except ValueError:
+                    raise MeshError(f"{path}: line {lineno}: face {len(faces) + 1}: {t!r} is not a vertex "
+                                    "number") from None
+                if k == 0 or not (-len(verts) <= k <= len(verts)):
+                    raise MeshError(f"{path}: line {lineno}: face {len(faces) + 1} refers to vertex {k}, but the "
+                                    f"file defines vertices 1..{len(verts)} before it (OBJ counts from 1)")
+                face.append(k - 1 if k > 0 else len(verts) + k)
+            if len(face) < 3:
+                raise MeshError(f"{path}: line {lineno}: face {len(faces) + 1} has {len(face)} vertices; a face "
+                                "needs at least 3")
+            faces.append(face)
+    if not faces:
+        raise MeshError(f"{path}: no faces (f lines); export a surface mesh")
+    return np.array(verts, float).reshape(-1, 3), faces
+
+
+_SKIPPED_CELLS = {"vertex", "line", "line3", "polyline"}
+
+
+def _read_meshio(path: Path) -> tuple[np.ndarray, list, str]:
     try:
         import meshio
     except ImportError as exc:  # pragma: no cover - meshio is a core dependency
         raise MeshError("reading mesh files needs meshio: pip install meshio") from exc
-    if not path.is_file():
-        raise MeshError(f"{path}: mesh file not found")
     try:
         # meshio's STL reader sniffs binary vs ASCII with a uint32 product that overflows
-        with np.errstate(over="ignore"):
+        with np.errstate(all="ignore"):
             m = meshio.read(path)
-    except Exception as exc:  # meshio raises many types for unreadable files
-        raise MeshError(f"{path}: meshio could not read it ({type(exc).__name__}: {exc})") from None
-    tris = [b.data for b in m.cells if b.type == "triangle"]
-    if not tris:
-        kinds = sorted({b.type for b in m.cells}) or ["none"]
-        raise MeshError(f"{path}: no triangle cells (found {', '.join(kinds)}); export a triangle mesh")
-    triangles = np.vstack(tris)
+    except Exception as exc:  # noqa: BLE001 - meshio raises many types for unreadable files
+        raise MeshError(f"{path}: meshio could not read it ({type(exc).__name__}: {_first_line(exc)}); "
+                        "check the file and its suffix") from None
+    kind = "STL" if path.suffix.lower() == ".stl" else path.suffix.lstrip(".").upper()
     points = np.asarray(m.points, float)
+    if points.ndim != 2 or points.shape[1] not in (2, 3):
+        raise MeshError(f"{path}: points must have 2 or 3 coordinates, got shape {points.shape}")
     if points.shape[1] == 2:
         points = np.column_stack([points, np.zeros(len(points))])
-    used = np.unique(triangles)
-    # formats like .stl duplicate every vertex; merge coincident points before checking
-    points, triangles = _merge_coincident(points[used], np.searchsorted(used, triangles))
-    return validate(points, triangles, source=str(path))
+    faces: list = []
+    for block in m.cells:
+        t = block.type
+        if t in _SKIPPED_CELLS:
+            faces.extend([None] * len(block.data))     # keeps the file's cell numbering
+        elif t in ("triangle", "quad") or t.startswith("polygon"):
+            faces.extend(np.asarray(block.data, np.int64))
+        else:
+            raise MeshError(f"{path}: has {t} cells; a membrane mesh takes triangles, quads or polygons "
+                            "(export the surface only, with linear elements)")
+    if not any(f is not None for f in faces):
+        kinds = sorted({b.type for b in m.cells}) or ["none"]
+        raise MeshError(f"{path}: no surface cells (found {', '.join(kinds)}); export a triangle mesh")
+    for k, f in enumerate(faces):
+        if f is not None and ((f < 0).any() or (f >= len(points)).any()):
+            raise MeshError(f"{path}: cell {k} (0-based, in file order) refers to node {f.tolist()} outside "
+                            f"0..{len(points) - 1}")
+    return points, faces, kind
 
 
-def _merge_coincident(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return " ".join(text[0].split()) if text else type(exc).__name__
+
+
+def _triangulate(faces: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Faces (vertex lists; None for a skipped cell) -> triangles (m, 3), the face number
+    each came from (m,) and that face's number of sides (m,). A polygon a b c d ... is
+    split by a fan from its first vertex: a b c, a c d, ..."""
+    tris, src, sides = [], [], []
+    for k, f in enumerate(faces):
+        if f is None:
+            continue
+        f = [int(v) for v in f]
+        for j in range(1, len(f) - 1):
+            tris.append((f[0], f[j], f[j + 1]))
+            src.append(k)
+            sides.append(len(f))
+    return (np.array(tris, np.int64).reshape(-1, 3), np.array(src, np.int64), np.array(sides, np.int64))
+
+
+def _refuse_coincident(path: Path, points: np.ndarray, node_label) -> None:
+    """Two vertices at one place cut the surface there (an unintended slit): refuse."""
     scale = float(np.ptp(points, axis=0).max()) or 1.0
     key = np.round(points / (scale * 1e-9)).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return points[first], inverse.ravel()[triangles]
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    if (counts > 1).any():
+        twins = np.flatnonzero(inverse == np.flatnonzero(counts > 1)[0])
+        raise MeshError(f"{path}: {node_label(int(twins[0]))} and {node_label(int(twins[1]))} are at the same "
+                        f"point {points[twins[0]].tolist()}, which cuts the surface there; merge them")
+
+
+def _merge_coincident(points: np.ndarray, faces: list) -> tuple[np.ndarray, list]:
+    """Merge coincident points (STL), numbering the merged nodes in order of first
+    appearance in the faces."""
+    if not len(points) or not np.isfinite(points).all():
+        return points, faces       # read_mesh reports the non-finite vertex
+    scale = float(np.ptp(points, axis=0).max()) or 1.0
+    key = np.round(points / (scale * 1e-9)).astype(np.int64)
+    order = np.concatenate([np.asarray(f, np.int64) for f in faces if f is not None])
+    _, first, inverse = np.unique(key[order], axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))   # by first appearance
+    new_of_old = np.full(len(points), -1, np.int64)
+    new_of_old[order] = rank[inverse]
+    merged = np.empty((len(first), 3))
+    merged[rank] = points[order[first]]
+    return merged, [None if f is None else new_of_old[np.asarray(f, np.int64)] for f in faces]

@@ -95,7 +95,8 @@ def test_degenerate_mesh_file_is_rejected(tmp_path, capsys):
     case = tmp_path / "case.toml"
     case.write_text('[mesh]\nfile = "bad.obj"\n[sets]\nte = { nodes = [1, 3] }\n[aero]\ntrailing_edge = "te"\n')
     rc, _, err = run(["solve", str(case), "--rigid"], capsys)
-    assert rc == 2 and "triangle 0" in err and "zero area" in err
+    # named in the file's own numbering: OBJ counts faces and vertices from 1
+    assert rc == 2 and "face 1 (vertex 1, vertex 2, vertex 3) has zero area" in err and "count from 1" in err
 
 
 def test_missing_case_and_unknown_builtin(capsys, tmp_path):

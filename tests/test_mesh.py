@@ -98,3 +98,89 @@ def test_selectors():
         select(mesh, "far", {"line": [[5, 5, 5], [6, 6, 6]]}, known)
     with pytest.raises(MeshError, match="does not exist"):
         select(mesh, "bad", {"nodes": [999]}, known)
+
+
+# ----------------------------------------------------------------------------- file numbering
+# A 2 x 1 strip of unit squares, its vertices listed in a deliberately unsorted order so
+# that a reader that sorts or merges by coordinate would renumber them.
+STRIP = np.array([[2, 1, 0], [0, 0, 0], [1, 1, 0], [2, 0, 0], [0, 1, 0], [1, 0, 0]], float)
+STRIP_TRIS = np.array([[1, 5, 2], [1, 2, 4], [5, 3, 0], [5, 0, 2]])
+STRIP_QUADS = np.array([[1, 5, 2, 4], [5, 3, 0, 2]])
+
+
+def _write(meshio, path, points, cells, **kw):
+    meshio.write(path, meshio.Mesh(points, cells), **kw)
+    return path
+
+
+@pytest.mark.parametrize("suffix, kw", [(".obj", {}), (".vtu", {}), (".ply", {}),
+                                        (".msh", {"file_format": "gmsh22", "binary": False})])
+def test_mesh_files_keep_the_file_vertex_numbering(tmp_path, suffix, kw):
+    meshio = pytest.importorskip("meshio")
+    path = _write(meshio, tmp_path / f"strip{suffix}", STRIP, [("triangle", STRIP_TRIS)], **kw)
+    mesh = read_mesh(path)
+    np.testing.assert_array_equal(mesh.nodes, STRIP)                 # same coordinates, same order
+    # the same triangles, each the file's node triple (orientation may be flipped)
+    assert [sorted(t) for t in mesh.triangles.tolist()] == [sorted(t) for t in STRIP_TRIS.tolist()]
+    # a nodes set names the file's vertices: node 0 is the first vertex, at (2, 1, 0)
+    np.testing.assert_array_equal(mesh.nodes[select(mesh, "n", {"nodes": [0, 3]}, {})], STRIP[[0, 3]])
+
+
+def test_an_obj_file_is_read_by_its_own_one_based_numbering(tmp_path):
+    f = tmp_path / "strip.obj"
+    f.write_text("\ufeff# exported by hand\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in STRIP)
+                 + "vt 0 0\nf 2/1 6/1 3/1 5/1\nf -4 -3 -6 -1\n")   # slashes, negative (relative) indices
+    mesh = read_mesh(f)
+    np.testing.assert_array_equal(mesh.nodes, STRIP)
+    assert mesh.n_elements == 4 and mesh.areas.sum() == pytest.approx(2.0)
+    f.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n")
+    with pytest.raises(MeshError, match=r"line 4: face 1 refers to vertex 4, but the file defines vertices 1\.\.3"):
+        read_mesh(f)
+    f.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 5 5 5\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"vertex 4 is not used by any triangle.*count from 1"):
+        read_mesh(f)
+    f.write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"vertex 3 has a non-finite coordinate"):
+        read_mesh(f)
+    f.write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n\xff\xfe")
+    with pytest.raises(MeshError, match="not UTF-8"):
+        read_mesh(f)
+
+
+def test_stl_numbering_is_first_appearance_of_the_merged_vertices(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    pts = STRIP[STRIP_TRIS].reshape(-1, 3)                        # three own vertices per facet
+    path = _write(meshio, tmp_path / "strip.stl", pts, [("triangle", np.arange(12).reshape(-1, 3))], binary=False)
+    mesh = read_mesh(path)
+    # distinct vertices in facet order: 1, 5, 2, 4, 3, 0 of STRIP
+    np.testing.assert_array_equal(mesh.nodes, STRIP[[1, 5, 2, 4, 3, 0]])
+    assert [sorted(t) for t in mesh.triangles.tolist()] == [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 2, 5]]
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".vtu", ".msh"])
+def test_quads_of_a_mixed_file_are_split_not_dropped(tmp_path, suffix):
+    meshio = pytest.importorskip("meshio")
+    kw = {"file_format": "gmsh22", "binary": False} if suffix == ".msh" else {}
+    path = _write(meshio, tmp_path / f"mixed{suffix}", STRIP,
+                  [("triangle", STRIP_TRIS[:2]), ("quad", STRIP_QUADS[1:])], **kw)
+    mesh = read_mesh(path)
+    assert mesh.n_elements == 4 and mesh.areas.sum() == pytest.approx(2.0)      # nothing dropped
+    # the quad a b c d -> a b c, a c d (fan from its first vertex)
+    assert [sorted(t) for t in mesh.triangles.tolist()[2:]] == [[0, 3, 5], [0, 2, 5]]
+    np.testing.assert_array_equal(mesh.nodes, STRIP)
+
+
+def test_mesh_file_errors_name_the_file_numbering(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    twin = np.vstack([STRIP, STRIP[2]])                               # node 6 sits on node 2
+    tris = np.vstack([STRIP_TRIS[:3], [[6, 0, 5]]])
+    path = _write(meshio, tmp_path / "twin.vtu", twin, [("triangle", tris)])
+    with pytest.raises(MeshError, match=r"node 2 and node 6 are at the same point.*numbering from 0"):
+        read_mesh(path)
+    bad = np.vstack([STRIP, [[3, 0, 0]]])                            # node 6 in line with nodes 3 and 5
+    path = _write(meshio, tmp_path / "line.vtu", bad, [("triangle", np.vstack([STRIP_TRIS, [[3, 6, 5]]]))])
+    with pytest.raises(MeshError, match=r"cell 4 \(node 3, node 6, node 5\) has zero area"):
+        read_mesh(path)
+    path = _write(meshio, tmp_path / "tet.vtu", STRIP[:4], [("tetra", np.array([[0, 1, 2, 3]]))])
+    with pytest.raises(MeshError, match="tetra cells"):
+        read_mesh(path)
