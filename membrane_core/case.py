@@ -37,14 +37,17 @@ _TABLES: dict[str, dict[str, str]] = {
                  "wrinkling": "bool", "prestress": "nonneg", "orthotropic": "table"},
     "load": {"pressure": "num"},
     "solver": {"tolerance": "pos", "max_iterations": "posint", "aero_stiffness": "str",
-               "load_steps": "posint", "line_search": "bool"},
+               "load_steps": "posint", "line_search": "bool", "memory_limit_gb": "pos"},
 }
 _ARRAYS: dict[str, dict[str, str]] = {
     "restraint": {"set": "str", "type": "str", "direction": "vec3", "normal": "vec3",
                   "displacement": "vec3", "force": "vec3", "name": "str"},
     "cable": {"set": "str", "EA": "pos", "prestress": "nonneg", "rest_length_factor": "pos", "name": "str"},
 }
-_ORTHO = {"E1": "pos", "E2": "pos", "nu12": "num", "G12": "pos", "fibre_direction": "vec3", "thickness": "pos"}
+_ORTHO = {"E1": "pos", "E2": "pos", "nu12": "num", "G12": "pos", "fibre_direction": "vec3", "thickness": "pos",
+          "units": "str"}
+#: |heel| from this angle on has the mast in or below the water plane (the FMU refuses it too)
+MAX_HEEL_DEG = 90.0
 _SET_KEYS = {"nearest", "line", "box", "boundary", "nodes", "path", "union", "tol"}
 RESTRAINT_TYPES = ("fixed", "slide_line", "slide_plane", "displacement", "force")
 AERO_STIFFNESS = ("none", "follower", "full")
@@ -133,6 +136,7 @@ class SolverSpec:
     aero_stiffness: str = "follower"
     load_steps: int = 1
     line_search: bool = True
+    memory_limit_gb: float | None = None   # None: MEMBRANE_WING_MEMORY_LIMIT_GB, else 75 % of RAM
 
 
 @dataclass(frozen=True)
@@ -174,7 +178,11 @@ def load_case(case: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise CaseError(f"{source}: not valid TOML ({exc})") from None
+        raise CaseError(f"{source}: not valid TOML ({' '.join(str(exc).split())})") from None
+    except RecursionError:
+        raise CaseError(f"{source}: arrays or tables nested too deeply for TOML to read; a case file needs "
+                        f"at most {MAX_DEPTH} levels") from None
+    _check_depth(data, source)
     for item in overrides:
         apply_override(data, item, source)
         _replace_stiffness(data, item)
@@ -199,15 +207,34 @@ def _replace_stiffness(data: dict, item: str) -> None:
                 mat.pop(other, None)
 
 
+#: deepest nesting of arrays/tables a case file or --set value may have (a case needs 4)
+MAX_DEPTH = 16
+
+
+def _check_depth(value: Any, source: str, where: str = "", depth: int = 0) -> None:
+    if depth > MAX_DEPTH:
+        raise CaseError(f"{source}: {where or 'a value'} is nested more than {MAX_DEPTH} levels deep; "
+                        "a case file needs at most 4")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_depth(v, source, f"{where}.{k}" if where else str(k), depth + 1)
+    elif isinstance(value, list):
+        for v in value:
+            _check_depth(v, source, where, depth + 1)
+
+
 def _read(case: str | Path) -> tuple[str, str, Path]:
     p = Path(case)
     if p.suffix == ".toml" or p.is_file():
         if not p.is_file():
-            raise CaseError(f"{p}: case file not found")
+            raise CaseError(f"{p}: case file not found" if not p.is_dir() else f"{p}: is a folder, not a case file")
         try:
-            return p.read_text(), str(p), p.resolve().parent
-        except (OSError, UnicodeDecodeError) as exc:
-            raise CaseError(f"{p}: cannot read it ({exc})") from None
+            # utf-8-sig: a byte-order mark (Windows editors write one) is not part of the TOML
+            return p.read_bytes().decode("utf-8-sig"), str(p), p.resolve().parent
+        except UnicodeDecodeError as exc:
+            raise CaseError(f"{p}: not UTF-8 text (byte {exc.start}); save the case file as UTF-8") from None
+        except OSError as exc:
+            raise CaseError(f"{p}: cannot read it ({exc.strerror or exc})") from None
     name = str(case)
     res = resources.files("membrane_core.cases") / f"{name}.toml"
     if not res.is_file():
@@ -225,6 +252,8 @@ def parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise CaseError(f"--set value {text[:40]!r}...: nested too deeply (at most {MAX_DEPTH} levels)") from None
 
 
 def apply_override(data: dict, item: str, source: str = "--set") -> None:
@@ -244,7 +273,13 @@ def apply_override(data: dict, item: str, source: str = "--set") -> None:
                 raise CaseError(f"--set {key}: {where!r} must index 0..{len(node) - 1}")
             node = node[int(part)]
         elif isinstance(node, dict):
+            if part.isdigit():
+                raise CaseError(f"--set {key}: {'.'.join(parts[:depth]) or 'the case'!r} is a table, not an array "
+                                f"of tables, so it has no entry {part}")
             if part not in node:
+                if depth + 1 < len(parts) - 1 and parts[depth + 1].isdigit():
+                    raise CaseError(f"--set {key}: the case has no [[{where}]] entries; --set changes entries "
+                                    f"that exist, so add [[{where}]] to the case file")
                 node[part] = {}
             node = node[part]
         else:
@@ -252,12 +287,14 @@ def apply_override(data: dict, item: str, source: str = "--set") -> None:
         if not isinstance(node, (dict, list)):
             raise CaseError(f"--set {key}: {where!r} is a value, not a table")
     last = parts[-1]
+    parsed = parse_value(value.strip())
+    _check_depth(parsed, f"--set {key}", "the value", len(parts))
     if isinstance(node, list):
         if not last.isdigit() or int(last) >= len(node):
             raise CaseError(f"--set {key}: index must be 0..{len(node) - 1}")
-        node[int(last)] = parse_value(value.strip())
+        node[int(last)] = parsed
     else:
-        node[last] = parse_value(value.strip())
+        node[last] = parsed
 
 
 def _unknown(source: str, where: str, key: str, allowed) -> CaseError:
@@ -393,21 +430,20 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
 
     flow_t = _table(data, "flow", source)
     flow = FlowSpec(**flow_t)
+    if abs(flow.heel_deg) >= MAX_HEEL_DEG:
+        raise CaseError(f"{source}: [flow] heel_deg = {flow.heel_deg:g} puts the mast at or below the water; "
+                        f"use -{MAX_HEEL_DEG:g} < heel_deg < {MAX_HEEL_DEG:g}")
     if frame == "boat" and flow.aws is None and flow.tws is None:
         raise CaseError(f"{source}: a boat-frame case needs [flow] aws (apparent) or tws (true wind)")
 
     mat_t = _table(data, "material", source)
     if "orthotropic" in mat_t:
-        o = mat_t["orthotropic"]
-        for k, v in o.items():
-            if k not in _ORTHO:
-                raise _unknown(source, "[material.orthotropic]", k, _ORTHO)
-            o[k] = _check(source, "[material.orthotropic]", k, _ORTHO[k], v)
-        missing = [k for k in ("E1", "E2", "nu12", "G12") if k not in o]
-        if missing:
-            raise CaseError(f"{source}: [material.orthotropic] needs {', '.join(missing)}")
+        mat_t["orthotropic"] = _orthotropic(mat_t, source)
     if mat_t.get("thickness") is not None and mat_t["thickness"] <= 0:
         raise CaseError(f"{source}: [material] thickness = {mat_t['thickness']} must be positive")
+    if "nu" in mat_t and not -1.0 < mat_t["nu"] <= 0.5:
+        raise CaseError(f"{source}: [material] nu = {mat_t['nu']!r} is outside -1 < nu <= 0.5 (0.5 is "
+                        "incompressible); give a Poisson ratio in that range")
     given = [k for k in ("Ed", "E", "aeroelastic_number") if mat_t.get(k) is not None]
     if len(given) > 1:
         raise CaseError(f"{source}: [material] gives {' and '.join(given)}; give one stiffness: Ed (N/m), "
@@ -416,6 +452,7 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
 
     restraints = tuple(_array_entry(data, "restraint", i, e, source, RestraintSpec)
                        for i, e in enumerate(_array(data, "restraint", source)))
+    _unique_names(source, "restraint", restraints)
     for i, r in enumerate(restraints):
         where = f"{source}: [[restraint]] {i} (set {r.set!r})"
         if r.type not in RESTRAINT_TYPES:
@@ -426,6 +463,7 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
             raise CaseError(f"{where}: type {r.type!r} needs {needs} = [x, y, z]")
     cables = tuple(_array_entry(data, "cable", i, e, source, CableSpec)
                    for i, e in enumerate(_array(data, "cable", source)))
+    _unique_names(source, "cable", cables)
     load = LoadSpec(**_table(data, "load", source))
     solver = SolverSpec(**_table(data, "solver", source))
     if solver.aero_stiffness not in AERO_STIFFNESS:
@@ -435,6 +473,47 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
                 mesh=mesh, sets=sets, aero=aero, flow=flow, material=material, restraints=restraints,
                 cables=cables, load=load, solver=solver, source=source,
                 base_dir=base_dir or Path.cwd(), raw=copy.deepcopy(dict(data)))
+
+
+def _orthotropic(mat_t: dict, source: str) -> dict:
+    """The checked [material.orthotropic] table. Its moduli need a stated unit: with a
+    thickness (m) they are Pa; with units = "N/m" they are stress resultants. A second
+    stiffness (E, Ed, aeroelastic_number, nu) beside it would be ignored, so it is refused."""
+    o = dict(mat_t["orthotropic"])
+    for k, v in o.items():
+        if k not in _ORTHO:
+            raise _unknown(source, "[material.orthotropic]", k, _ORTHO)
+        o[k] = _check(source, "[material.orthotropic]", k, _ORTHO[k], v)
+    missing = [k for k in ("E1", "E2", "nu12", "G12") if k not in o]
+    if missing:
+        raise CaseError(f"{source}: [material.orthotropic] needs {', '.join(missing)}")
+    other = [k for k in ("E", "Ed", "aeroelastic_number", "nu") if mat_t.get(k) is not None]
+    if other:
+        raise CaseError(f"{source}: [material] gives {' and '.join(other)} as well as orthotropic, which would be "
+                        "ignored; an orthotropic sheet takes its stiffness from E1, E2, nu12, G12 only")
+    thickness = o.get("thickness", mat_t.get("thickness"))
+    units = o.pop("units", None)
+    if units not in (None, "Pa", "N/m"):
+        raise CaseError(f"{source}: [material.orthotropic] units = {units!r}; use 'Pa' (with thickness) or 'N/m'")
+    if units == "N/m" and thickness is not None:
+        raise CaseError(f"{source}: [material.orthotropic] units = 'N/m' with a thickness; moduli with a thickness "
+                        "are in Pa: drop one of the two")
+    if units != "N/m" and thickness is None:
+        raise CaseError(f"{source}: [material.orthotropic] has no thickness, so E1, E2 and G12 would be read as "
+                        "N/m; give thickness (m, moduli in Pa) or units = \"N/m\" (moduli times thickness)")
+    return o
+
+
+def _unique_names(source: str, table: str, entries) -> None:
+    """Each restraint/cable reports under its name (default: its set); two under one name
+    would add their reactions or tensions together."""
+    seen: dict[str, int] = {}
+    for i, e in enumerate(entries):
+        name = e.name or e.set
+        if name in seen:
+            raise CaseError(f"{source}: [[{table}]] {seen[name]} and {i} both report as {name!r}; give each a "
+                            "distinct name = \"...\"")
+        seen[name] = i
 
 
 def _array(data: Mapping, name: str, source: str) -> list:
@@ -460,7 +539,9 @@ def _array_entry(data, name, i, entry, source, cls):
 
 
 def build_mesh(case: Case):
-    """The case's mesh with its named sets (generator sets, then [sets] in file order)."""
+    """The case's mesh with its named sets (generator sets, then [sets] in file order).
+    Refuses (CaseError) a mesh whose solve would not fit the memory limit, before
+    generating it, and restraints that contradict each other at a node."""
     from .mesh import MeshError, planform, read_mesh
     from .selectors import select
 
@@ -470,14 +551,111 @@ def build_mesh(case: Case):
             path = ms.file if ms.file.is_absolute() else case.base_dir / ms.file
             mesh = read_mesh(path)
         else:
+            check_memory(case, estimated_elements(ms))
             mesh = planform(ms.corners, ms.divisions, grading=ms.grading, span_grading=ms.span_grading,
                             layout=ms.layout, camber=ms.camber, twist_deg=ms.twist_deg)
+        check_memory(case, mesh.n_elements)
         known = dict(mesh.node_sets)
         for name, spec in case.sets.items():
             known[name] = select(mesh, name, spec, known)
-        return mesh.with_sets(known)
+        mesh = mesh.with_sets(known)
     except MeshError as exc:
         raise CaseError(f"{case.source}: {exc}") from None
+    check_restraints(case, mesh)
+    return mesh
+
+
+# ----------------------------------------------------------------------------- memory guard
+#: bytes of a solve: a fixed part (interpreter, numba, meshio) plus dense element-by-element
+#: matrices (influence coefficients and their shape derivatives, the coupled tangent);
+#: measured peak RSS: 370 MB for a 1600-element coupled solve, 420 MB for a rigid
+#: 3200-element one, so 80 B per element pair is an upper estimate
+MEMORY_BASE_BYTES = 250e6
+MEMORY_BYTES_PER_ELEMENT_PAIR = 80.0
+
+
+def estimated_elements(ms: MeshSpec) -> int:
+    """Element count of a generated planform from its divisions, without generating it:
+    N x M x (1 + tip chord / root chord) for the uniform layout, 2 N M for structured."""
+    div = list(ms.divisions) * (2 if len(ms.divisions) == 1 else 1)
+    n, m = int(div[0]), int(div[1])
+    c = np.asarray(ms.corners, float)
+    if c.shape == (3, 3) or ms.layout == "structured":
+        taper = 0.0 if c.shape == (3, 3) else 1.0
+    else:
+        root, tip = np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[3])
+        taper = float(tip / root) if root > 0 and np.isfinite(tip / root) else 1.0
+    return int(n * m * (1.0 + min(taper, 1e6)))
+
+
+def estimated_memory(n_elements: int) -> float:
+    """Peak memory (bytes) of a solve on n_elements triangles (upper estimate)."""
+    return MEMORY_BASE_BYTES + MEMORY_BYTES_PER_ELEMENT_PAIR * float(n_elements) ** 2
+
+
+def memory_limit(case: Case) -> tuple[float, str]:
+    """(limit in bytes, where it comes from): [solver] memory_limit_gb, else the
+    MEMBRANE_WING_MEMORY_LIMIT_GB environment variable, else 75 % of the physical memory."""
+    import os
+
+    if case.solver.memory_limit_gb is not None:
+        return case.solver.memory_limit_gb * 1e9, "[solver] memory_limit_gb"
+    env = os.environ.get("MEMBRANE_WING_MEMORY_LIMIT_GB")
+    if env:
+        try:
+            v = float(env)
+        except ValueError:
+            v = float("nan")
+        if not (math.isfinite(v) and v > 0):
+            raise CaseError(f"MEMBRANE_WING_MEMORY_LIMIT_GB = {env!r} is not a positive number of GB")
+        return v * 1e9, "MEMBRANE_WING_MEMORY_LIMIT_GB"
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        total = 16e9
+    return 0.75 * total, "75 % of this machine's memory"
+
+
+def check_memory(case: Case, n_elements: int) -> None:
+    need = estimated_memory(n_elements)
+    limit, origin = memory_limit(case)
+    if need > limit:
+        raise CaseError(f"{case.source}: the mesh has about {n_elements} elements, and a solve needs about "
+                        f"{need / 1e9:.3g} GB (dense {n_elements} x {n_elements} matrices), more than the "
+                        f"{limit / 1e9:.3g} GB limit ({origin}); use fewer divisions or raise "
+                        "[solver] memory_limit_gb")
+
+
+# ----------------------------------------------------------------------------- restraints
+def check_restraints(case: Case, mesh) -> None:
+    """Refuse restraints that contradict each other at a node: a node in a fixed set and in
+    a displacement set (it would move), or a force on a node that a fixed or displacement
+    restraint holds (the force would vanish into the reaction). Sets not in the mesh are
+    left for the structural model to report."""
+    obj = case.mesh.file is not None and case.mesh.file.suffix.lower() == ".obj"
+
+    def node(i: int) -> str:
+        return f"node {i}" + (f" (OBJ vertex {i + 1})" if obj else "")
+
+    def what(k: int) -> str:
+        r = case.restraints[k]
+        return f"[[restraint]] {k} ({r.type} on set {r.set!r})"
+
+    held: dict[int, int] = {}      # node -> first restraint holding all three directions
+    for k, r in enumerate(case.restraints):
+        if r.type in ("fixed", "displacement") and r.set in mesh.node_sets:
+            for i in mesh.node_sets[r.set].tolist():
+                j = held.setdefault(i, k)
+                other = case.restraints[j]
+                if j != k and {other.type, r.type} == {"fixed", "displacement"}:
+                    raise CaseError(f"{case.source}: {node(i)} is in {what(j)} and in {what(k)}: a node cannot "
+                                    "be fixed and displaced at once; take it out of one set")
+    for k, r in enumerate(case.restraints):
+        if r.type == "force" and r.set in mesh.node_sets:
+            for i in mesh.node_sets[r.set].tolist():
+                if i in held:
+                    raise CaseError(f"{case.source}: {node(i)} is in {what(k)} and in {what(held[i])}, which "
+                                    "holds it, so the force would go into the reaction; take it out of one set")
 
 
 def reference_values(case: Case, mesh) -> tuple[float, float]:
@@ -493,7 +671,14 @@ def reference_values(case: Case, mesh) -> tuple[float, float]:
         c = np.vstack([c, c[2]]) if len(c) == 3 else c
         chord = float(max(np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[3])))
     if chord is None:
+        # the largest distance from a leading-edge node (any boundary node when the mesh
+        # names no leading edge, as a mesh file) to its nearest trailing-edge node
         le = mesh.nodes[mesh.node_sets.get("leading_edge", mesh.boundary_nodes)]
-        te = mesh.nodes[mesh.node_sets.get("trailing_edge", mesh.boundary_nodes)]
-        chord = float(np.max(np.linalg.norm(le[:, None, :] - te[None, :, :], axis=2).min(axis=1)))
+        te_set = mesh.node_sets.get(case.aero.trailing_edge, mesh.node_sets.get("trailing_edge"))
+        if te_set is not None:
+            te = mesh.nodes[te_set]
+            chord = float(np.max(np.linalg.norm(le[:, None, :] - te[None, :, :], axis=2).min(axis=1)))
+        if not chord or not math.isfinite(chord):
+            raise CaseError(f"{case.source}: cannot tell the reference chord from the mesh (no leading and "
+                            "trailing edge to measure); give [aero] reference_chord = ... (m)")
     return float(area), float(chord)

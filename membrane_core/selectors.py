@@ -15,7 +15,9 @@ def select(mesh: Mesh, name: str, spec: Mapping[str, Any], known: Mapping[str, n
     """Node indices (sorted, unique) chosen by one selector table.
 
     spec holds exactly one selector key and optionally ``tol`` (m, default 1e-6 times the
-    mesh size). known: sets defined so far (for ``union``). Raises MeshError naming the set.
+    mesh size; for ``nearest`` and ``path``, how far the given points may lie from the nodes
+    they pick, default FAR_FRACTION of the mesh size). known: sets defined so far (for
+    ``union``). Raises MeshError naming the set.
     """
     kinds = [k for k in spec if k in SELECTORS]
     if len(kinds) != 1:
@@ -25,9 +27,10 @@ def select(mesh: Mesh, name: str, spec: Mapping[str, Any], known: Mapping[str, n
     scale = float(np.ptp(mesh.nodes, axis=0).max())
     tol = float(spec.get("tol", 1e-6 * scale))
     x = mesh.nodes
+    reach = float(spec.get("tol", FAR_FRACTION * scale))
     if kind == "nearest":
         p = _point(name, kind, arg)
-        idx = np.array([int(np.argmin(np.linalg.norm(x - p, axis=1)))])
+        idx = np.array([_near(name, kind, x, np.arange(len(x)), p, reach, scale)])
     elif kind == "line":
         a, b = _points(name, kind, arg, 2)
         idx = np.flatnonzero(_distance_to_segment(x, a, b) <= tol)
@@ -44,9 +47,12 @@ def select(mesh: Mesh, name: str, spec: Mapping[str, Any], known: Mapping[str, n
             raise MeshError(f"set {name!r}: nodes must be a list of integer node indices")
         bad = idx[(idx < 0) | (idx >= mesh.n_nodes)]
         if bad.size:
-            raise MeshError(f"set {name!r}: node {int(bad[0])} does not exist (mesh has {mesh.n_nodes} nodes)")
+            raise MeshError(f"set {name!r}: node {int(bad[0])} does not exist (the mesh has {mesh.n_nodes} nodes, "
+                            f"numbered 0..{mesh.n_nodes - 1}; in an OBJ file node k is vertex k+1)")
     elif kind == "path":
         a, b = _points(name, kind, arg, 2)
+        for p in (a, b):
+            _near(name, kind, x, mesh.boundary_nodes, p, reach, scale)
         idx = boundary_path(mesh, a, b)
     else:  # union
         if not isinstance(arg, list) or not all(isinstance(s, str) for s in arg):
@@ -59,6 +65,24 @@ def select(mesh: Mesh, name: str, spec: Mapping[str, Any], known: Mapping[str, n
     if idx.size == 0:
         raise MeshError(f"set {name!r}: the {kind} selector selects no node; check its coordinates or tol")
     return idx
+
+
+#: default reach of `nearest` and `path` points, as a fraction of the mesh size: a point
+#: farther than this from every candidate node is a typo or a wrong unit, not a pick
+FAR_FRACTION = 0.1
+
+
+def _near(name: str, kind: str, x: np.ndarray, candidates: np.ndarray, p: np.ndarray, reach: float,
+          scale: float) -> int:
+    """The candidate node nearest p; MeshError when it is farther than reach."""
+    d = np.linalg.norm(x[candidates] - p, axis=1)
+    k = int(np.argmin(d))
+    if d[k] > reach:
+        where = "boundary node" if kind == "path" else "node"
+        raise MeshError(f"set {name!r}: the {kind} point {p.tolist()} is {d[k]:.4g} m from the nearest {where} "
+                        f"(the mesh is {scale:.4g} m across, the allowed distance {reach:.4g} m); check the "
+                        "point, or give tol = ... to allow more")
+    return int(candidates[k])
 
 
 def _point(name: str, kind: str, arg) -> np.ndarray:
