@@ -1,4 +1,6 @@
-"""The membrane-wing command (DESIGN.md 3.3)."""
+"""The membrane-wing command. Exit status: 0 converged, 2 bad input (one line on stderr),
+3 ran but did not converge (the JSON is still written, with status and reason), 130
+interrupted (README: Exit codes)."""
 from __future__ import annotations
 
 import argparse
@@ -13,6 +15,7 @@ from .structure import StructureError
 
 log = logging.getLogger(__name__)
 USER_ERRORS = (CaseError, MeshError, StructureError)
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -65,9 +68,12 @@ def main(argv: list[str] | None = None) -> int:
             return build_main(["--case", args.case, "-o", args.output])
     except USER_ERRORS as exc:
         print(f"membrane-wing: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt:
+        print("membrane-wing: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
 
 
@@ -76,21 +82,37 @@ def _one_line(exc: Exception) -> str:
 
 
 def _solve(args) -> int:
+    from dataclasses import replace
+
+    import numpy as np
+
     from .analysis import solve
+    from .validity import flow_warnings
 
     case = load_case(args.case, args.overrides)
-    if args.plot:  # a path that cannot take the figure fails before the solve, not after
+    # every output path is checked before the solve, not found unwritable after it
+    if args.json and args.json != "-":
+        check_output_path("--json", args.json)
+    if args.vtu:
+        check_output_path("--vtu", args.vtu, suffix=".vtu")
+    if args.plot:
         from .plots import check_figure_path
 
         _for_option("--plot", check_figure_path, args.plot)
-    result = solve(case, rigid=args.rigid)
+    with np.errstate(all="ignore"):      # a diverging solve reports its status, not numpy's warnings
+        result = solve(case, rigid=args.rigid)
+        if result.status == "converged":
+            result = replace(result, warnings=tuple(flow_warnings(case, result)))
     data = result.to_json()
     if args.json == "-":
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
     elif args.json:
-        with open(args.json, "w") as fh:
-            json.dump(data, fh, indent=2)
+        try:
+            with open(args.json, "w") as fh:
+                json.dump(data, fh, indent=2)
+        except OSError as exc:
+            raise CaseError(f"--json {args.json}: cannot write it ({exc.strerror or exc})") from None
     if args.vtu:
         from .export import write_result_vtu
 
@@ -104,7 +126,36 @@ def _solve(args) -> int:
         for what in ("vtu", "plot"):
             if getattr(args, what):
                 print(f"{what:26s} {getattr(args, what)}")
-    return 0 if result.status != "invalid" else 2
+    for w in result.warnings:
+        print(f"membrane-wing: warning: {w}", file=sys.stderr)
+    if result.status == "invalid":
+        print(f"membrane-wing: error: {case.source}: {_one_line(Exception(result.reason or 'invalid case'))}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if result.status != "converged":
+        print(f"membrane-wing: not converged: {case.source}: {_one_line(Exception(result.reason or result.status))}"
+              f"; the numbers are those of the last iterate, not a solution (exit status {EXIT_NOT_CONVERGED})",
+              file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
+
+
+def check_output_path(option: str, path: str, suffix: str | None = None) -> None:
+    """CaseError naming the option when a file cannot be written at path: a wrong
+    suffix, a missing folder, a folder in its place, or no write permission."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    if suffix and p.suffix.lower() != suffix:
+        raise CaseError(f"{option} {path}: give a {suffix} file")
+    if p.is_dir():
+        raise CaseError(f"{option} {path}: is a folder; give a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise CaseError(f"{option} {path}: folder {parent} does not exist (create it first)")
+    if (p.exists() and not os.access(p, os.W_OK)) or not os.access(parent, os.W_OK):
+        raise CaseError(f"{option} {path}: not writable")
 
 
 def _for_option(option: str, fn, *args):

@@ -1,4 +1,4 @@
-"""The result of a solve: scalars for JSON (DESIGN.md 3.3) and per-node/element fields."""
+"""The result of a solve: scalars for JSON (docs/results.md) and per-node/element fields."""
 from __future__ import annotations
 
 import math
@@ -37,6 +37,7 @@ class Result:
     wrinkled_fraction: float | None = None
     slack_fraction: float | None = None
     reason: str = ""
+    warnings: tuple[str, ...] = ()                     # outside the model's valid range (validity.py)
     extra: Mapping[str, float] = field(default_factory=dict)   # frame-specific scalars
     fields: Mapping[str, np.ndarray] = field(default_factory=dict, repr=False)
 
@@ -49,10 +50,11 @@ class Result:
         return float(np.linalg.norm(self.nodes - self.mesh.nodes, axis=1).max())
 
     def to_json(self) -> dict[str, Any]:
-        """Plain-JSON dictionary with the keys of DESIGN.md 3.3 (null where not computed)."""
+        """Plain-JSON dictionary with the keys of docs/results.md (null where not computed)."""
         out: dict[str, Any] = {
             "case": self.case, "status": self.status, "converged": self.converged,
             "iterations": self.iterations, "residual": _num(self.residual), "reason": self.reason,
+            "warnings": list(self.warnings),
             "CL": _num(self.CL), "CDi": _num(self.CDi), "CDi_trefftz": _num(self.CDi_trefftz),
             "lift": _num(self.lift), "drag": _num(self.drag),
             "force": _vec(self.force), "moment": _vec(self.moment),
