@@ -172,9 +172,26 @@ def builtin_cases() -> dict[str, str]:
     return out
 
 
-def load_case(case: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Case:
-    """Load a case file path or a built-in case name, apply KEY=VALUE overrides, validate."""
-    text, source, base = _read(case)
+@dataclass(frozen=True)
+class CaseText:
+    """A case file's text with its name for messages and the folder its relative paths
+    start from: what a sweep ships to its workers, so that a worker on another machine
+    (or in another working directory) solves the very same case."""
+
+    text: str
+    source: str
+    base_dir: Path
+
+    @classmethod
+    def read(cls, case: str | Path) -> "CaseText":
+        """A case file (its folder made absolute) or a built-in case name."""
+        return cls(*_read(case))
+
+
+def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...] = ()) -> Case:
+    """Load a case file path, a built-in case name or a CaseText, apply KEY=VALUE
+    overrides, validate."""
+    text, source, base = (case.text, case.source, case.base_dir) if isinstance(case, CaseText) else _read(case)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

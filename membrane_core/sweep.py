@@ -30,11 +30,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from .case import CaseError, build_mesh, load_case, parse_value
+from .case import CaseError, CaseText, build_mesh, load_case, parse_value
 from .mesh import MeshError
 from .structure import StructureError
 
 USER_ERRORS = (CaseError, MeshError, StructureError)
+#: exit status of a sweep cut short by its dask cluster (workers lost or never there); the
+#: rows solved so far are kept and --resume continues
+EXIT_CLUSTER_FAILED = 4
+#: seconds a dask sweep waits with no worker before it gives up (--worker-timeout)
+WORKER_TIMEOUT = 60.0
+
+
+class ClusterError(RuntimeError):
+    """The dask cluster stopped solving (workers died or left); one line."""
 MAX_POINTS = 1_000_000
 STATUS_COLUMNS = ("status", "reason")
 #: Newton iterations a point's predicted start gets before its solve starts afresh
@@ -189,7 +198,9 @@ def flatten_result(data: Mapping[str, Any]) -> dict[str, str]:
     for key, v in data.items():
         if key in STATUS_COLUMNS:
             continue
-        if key == "reactions":
+        if key == "warnings":
+            out[key] = _cell("; ".join(v or ()))
+        elif key == "reactions":
             for group, f in (v or {}).items():
                 for ax, t in zip(_AXES, f or (None,) * 3):
                     out[f"reaction.{group}.{ax}"] = _cell(t)
@@ -212,7 +223,7 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None,
+def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None,
                 vtu: bool = False, rigid: bool = False):
     """Solve one grid point. ``prev`` is the return value of the previous point of the
     same chain (None at the start of a chain). Returns ``(index, row, warm, vtu_bytes)``
@@ -244,6 +255,9 @@ def solve_point(case: str, overrides: Sequence[str], keys: Sequence[str], point:
         row["status"] = data.get("status") or ""
         row["reason"] = _cell(data.get("reason") or "")
         if result.status == "converged":
+            from .validity import flow_warnings
+
+            row["warnings"] = _cell("; ".join(flow_warnings(c, result)))
             warm = (warm + ((point.values[-1], result.nodes),))[-2:]
         if vtu:
             vtu_bytes = _vtu_bytes(result)
@@ -436,7 +450,7 @@ def _hms(s: float) -> str:
 
 
 # ----------------------------------------------------------------------------- sweep
-def _validate(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> None:
+def _validate(case: str | CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> None:
     """Fail fast (CaseError) on a bad case, fixed override or swept key: the case must load
     with the fixed overrides, and each axis must have at least one value that loads."""
     load_case(case, list(overrides))
@@ -453,10 +467,11 @@ def _validate(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence])
         # the key must exist in the schema: an unknown key fails for every value above
 
 
-def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLike, *,
+def run_sweep(case: str | CaseText, grid: Mapping[str, Sequence], csv_path: str | os.PathLike, *,
               overrides: Sequence[str] = (), workers: int | None = None, scheduler: str | None = None,
               resume: bool = False, progress=None, segment: int | None = None,
-              vtu_dir: str | os.PathLike | None = None, rigid: bool = False) -> Path:
+              vtu_dir: str | os.PathLike | None = None, rigid: bool = False,
+              worker_timeout: float = WORKER_TIMEOUT) -> Path:
     """Solve every point of ``grid`` ({dotted key: values}, e.g. from parse_grid) for
     ``case`` (a case file or built-in name) with fixed ``overrides`` ("KEY=VALUE"), writing
     one CSV row per point to ``csv_path`` (see docs/sweep.md). ``workers`` starts a
@@ -468,8 +483,15 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
     most that many points (more parallelism for few long lines). ``vtu_dir``: also write a
     VTU file per solved point there (point_NNNNN.vtu, NNNNN = the row's grid index) and a
     ParaView collection sweep.pvd. ``rigid``: solve the shape frozen (pure aerodynamics).
+    The case file is read once here and its text travels with every task (a worker
+    solves these bytes, whatever its working directory or machine); its relative paths
+    (a mesh file) start from the case file's absolute folder. ``worker_timeout``: seconds
+    a dask sweep may have no worker before ClusterError.
+    The sweep's identity (case text hash, fixed overrides, grid, rigid) is stored in
+    ``<csv>.sweep.json``; ``resume`` refuses a CSV whose identity differs.
     Returns the CSV path.
-    Raises CaseError on bad input; KeyboardInterrupt leaves the rows written so far."""
+    Raises CaseError on bad input, ClusterError when dask workers die or leave (the rows
+    written so far are kept); KeyboardInterrupt leaves the rows written so far."""
     if workers is not None and scheduler is not None:
         raise CaseError("sweep: give either workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
@@ -480,21 +502,25 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
         if any(o.split("=", 1)[0].strip() == k for o in overrides):
             raise CaseError(f"sweep: {k} is both swept and fixed by --set")
     points = grid_points(grid, segment)
+    case = case if isinstance(case, CaseText) else CaseText.read(case)
     _validate(case, overrides, grid)
     path = Path(csv_path)
+    header = sweep_header(case, overrides, grid, rigid)
     order = {tuple(_cell(v) for v in p.values): p.index for p in points}
     if len(order) != len(points):
         raise CaseError("sweep: two grid points have the same values")
 
     done_rows: list[dict[str, str]] = []
     if resume and path.exists():
-        header, done_rows = read_csv(path)
-        if header and header[: len(keys)] != keys:
-            raise CaseError(f"--resume: {path} has columns {header[:len(keys)]}, not the swept keys {keys}")
+        columns, done_rows = read_csv(path)
+        if columns and columns[: len(keys)] != keys:
+            raise CaseError(f"--resume: {path} has columns {columns[:len(keys)]}, not the swept keys {keys}")
         for row in done_rows:
             if tuple(row.get(k, "") for k in keys) not in order:
                 vals = ", ".join(f"{k}={row.get(k, '')}" for k in keys)
                 raise CaseError(f"--resume: {path} has a point ({vals}) that is not in this grid; use another --csv")
+        if done_rows:
+            _check_header(path, header)
     elif not resume and path.exists() and path.is_dir():
         raise CaseError(f"--csv {path}: is a directory")
     vtu_path = None
@@ -509,6 +535,7 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         sink = _CsvSink(path, keys, done_rows)
+        _header_path(path).write_text(json.dumps(header, indent=1) + "\n")
     except OSError as exc:
         raise CaseError(f"--csv {path}: cannot write it ({exc.strerror or exc})") from None
 
@@ -553,7 +580,7 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
                 print(f"membrane-wing: note: {len(todo)} warm-start chain(s) for {workers} workers, so "
                       f"{int(workers) - len(todo)} will idle; --segment K cuts the lines of the last axis "
                       f"into chains of K points (docs/sweep.md)", file=sys.stderr)
-            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu, rigid)
+            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu, rigid, worker_timeout)
         sink.finish(order)
         warm_store.clear()
         if vtu_path is not None:
@@ -562,6 +589,42 @@ def run_sweep(case: str, grid: Mapping[str, Sequence], csv_path: str | os.PathLi
         sink.close()
         bar.close()
     return path
+
+
+def _header_path(csv_path: Path) -> Path:
+    return csv_path.with_name(csv_path.name + ".sweep.json")
+
+
+def sweep_header(case: CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence], rigid: bool) -> dict:
+    """What makes a sweep's rows comparable: the case (source and a hash of its text), the
+    fixed overrides, the grid and the rigid flag. Stored next to the CSV as
+    ``<csv>.sweep.json`` (a side file keeps the CSV a plain table for any reader)."""
+    import hashlib
+
+    return {"membrane_wing_sweep": 1, "case": case.source,
+            "case_sha256": hashlib.sha256(case.text.encode()).hexdigest(),
+            "fixed": [" ".join(o.split()) for o in overrides],
+            "grid": {k: [_cell(v) for v in vals] for k, vals in grid.items()}, "rigid": bool(rigid)}
+
+
+def _check_header(path: Path, header: dict) -> None:
+    """--resume only onto the rows of the same sweep."""
+    f = _header_path(path)
+    try:
+        old = json.loads(f.read_text())
+    except FileNotFoundError:
+        raise CaseError(f"--resume: {path} has no {f.name} (the sweep's case, fixed --set and grid), so its rows "
+                        "cannot be checked against this sweep; use another --csv") from None
+    except (OSError, ValueError) as exc:
+        raise CaseError(f"--resume: {f} is unreadable ({_one_line(exc)}); use another --csv") from None
+    what = {"case_sha256": "the case file's contents", "case": "the case", "fixed": "the fixed --set overrides",
+            "grid": "the grid", "rigid": "--rigid"}
+    for key, text in what.items():
+        if old.get(key) != header[key]:
+            was = old.get(key) if key != "case_sha256" else "another text"
+            now = header[key] if key != "case_sha256" else "this text"
+            raise CaseError(f"--resume: {path} was written with {text} {was!r}, this sweep has {now!r}; resume "
+                            "with the same case and --set options, or use another --csv")
 
 
 class _WarmStore:
@@ -621,9 +684,12 @@ def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore
     return emit
 
 
-def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False, rigid=False) -> None:
+def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False, rigid=False,
+              worker_timeout: float = WORKER_TIMEOUT) -> None:
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster, wait
+        from distributed.client import FutureCancelledError
+        from distributed.scheduler import KilledWorker
     except ImportError:
         raise CaseError("--workers/--scheduler need dask.distributed: pip install 'membrane-wing[dist]'") from None
     import logging
@@ -648,15 +714,45 @@ def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=Fa
         raise
     futures = []
     token = uuid.uuid4().hex[:12]
+    where = f"--scheduler {scheduler}" if scheduler else f"the local cluster of {workers} workers"
     try:
         for chain, prev in todo:
             for p in chain:
                 prev = client.submit(solve_point, case, list(overrides), keys, p, prev, want_vtu, rigid, pure=False,
                                      key=f"membrane-sweep-{token}-{p.index}")
                 futures.append(prev)
-        for fut in as_completed(futures):
-            emit(fut.result())
-            fut.release()
+        index_of = {f.key: int(f.key.rsplit("-", 1)[1]) for f in futures}
+        pending = set(futures)
+        idle_since = None
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for fut in sorted(done, key=lambda f: index_of[f.key]):
+                try:
+                    emit(fut.result())
+                except KilledWorker as exc:
+                    raise ClusterError(f"{where}: a worker died while solving grid point {index_of[fut.key]}, "
+                                       f"and dask gave up after its retries ({_one_line(exc)}); out of memory? the "
+                                       "rows solved so far are kept: continue with --resume") from None
+                except (FutureCancelledError, OSError) as exc:
+                    raise ClusterError(f"{where}: lost grid point {index_of[fut.key]} ({type(exc).__name__}: "
+                                       f"{_one_line(exc)}); the rows solved so far are kept: continue with "
+                                       "--resume") from None
+                fut.release()
+            if done:
+                idle_since = None
+                continue
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            if n_workers:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > worker_timeout:
+                raise ClusterError(f"{where}: no dask worker for {worker_timeout:g} s, with {len(pending)} points "
+                                   "still to solve; start workers (dask worker ADDRESS) and continue with --resume, "
+                                   "or raise --worker-timeout")
     finally:  # closing the client releases (and so cancels) the tasks still pending
         futures.clear()
         client.close()
@@ -669,7 +765,7 @@ VPP_COLUMNS = ("aws", "heel_deg", "awa_deg", "CL", "CD", "CX", "CY", "CH", "ce_h
                "reference_area", "dynamic_pressure", "status")
 
 
-def check_vpp(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> None:
+def check_vpp(case: str | CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> None:
     c = load_case(case, list(overrides))
     if c.frame != "boat":
         raise CaseError(f"--vpp needs a boat-frame case; {c.source} has frame = {c.frame!r}")
@@ -679,7 +775,7 @@ def check_vpp(case: str, overrides: Sequence[str], grid: Mapping[str, Sequence])
         raise CaseError("--vpp needs a sweep of the apparent wind angle: --set flow.awa_deg=START:STOP:STEP")
 
 
-def write_vpp_table(csv_path, vpp_path, case: str, overrides: Sequence[str] = (),
+def write_vpp_table(csv_path, vpp_path, case: str | CaseText, overrides: Sequence[str] = (),
                     keys: Sequence[str] = ()) -> Path:
     """Write the sail-force table (docs/sweep.md) from a finished boat-frame sweep CSV."""
     import numpy as np
@@ -752,12 +848,16 @@ def _parser() -> argparse.ArgumentParser:
                    help="also draw lift curves and polars (.png/.pdf/.svg), one line per series")
     p.add_argument("--vtu-dir", metavar="DIR", help="also write one VTU per point and sweep.pvd for ParaView")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    p.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT, metavar="SECONDS",
+                   help=f"with --workers/--scheduler: give up after this long without any worker "
+                        f"(default {WORKER_TIMEOUT:g})")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``membrane-wing sweep`` (argv: the arguments after ``sweep``). Exit codes: 0 done
-    (even with failing points, which are recorded), 2 bad input, 130 interrupted."""
+    (even with failing points, which are recorded), 2 bad input, 4 the dask cluster lost
+    its workers (rows kept), 130 interrupted."""
     parser = _parser()
     try:
         args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -771,16 +871,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise CaseError(f"--workers {args.workers}: must be at least 1")
         if args.segment is not None and args.segment < 1:
             raise CaseError(f"--segment {args.segment}: must be at least 1")
+        if not (args.worker_timeout > 0 and math.isfinite(args.worker_timeout)):
+            raise CaseError(f"--worker-timeout {args.worker_timeout:g}: must be a positive number of seconds")
+        case = CaseText.read(args.case)     # read once: every point solves these bytes
+        _check_outputs(args)
         if args.vpp:
-            check_vpp(args.case, fixed, grid)
+            check_vpp(case, fixed, grid)
         if args.plot:
             _check_plot_path(args.plot)
-        path = run_sweep(args.case, grid, args.csv, overrides=fixed, workers=args.workers,
+        path = run_sweep(case, grid, args.csv, overrides=fixed, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume,
                          progress=False if args.no_progress else None, segment=args.segment,
-                         vtu_dir=args.vtu_dir, rigid=args.rigid)
+                         vtu_dir=args.vtu_dir, rigid=args.rigid, worker_timeout=args.worker_timeout)
         if args.vpp:
-            write_vpp_table(path, args.vpp, args.case, fixed, list(grid))
+            write_vpp_table(path, args.vpp, case, fixed, list(grid))
         if args.plot:
             from .plots import plot_sweep
 
@@ -791,6 +895,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except USER_ERRORS as exc:
         print(f"membrane-wing: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"membrane-wing: error: {_one_line(exc)} (rows in {args.csv})", file=sys.stderr)
+        return EXIT_CLUSTER_FAILED
     except KeyboardInterrupt:
         print(f"membrane-wing: interrupted; the rows solved so far are in {args.csv} "
               f"(continue with --resume)", file=sys.stderr)
@@ -811,6 +918,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.vtu_dir:
         print(f"VTU files -> {args.vtu_dir}/point_*.vtu, {args.vtu_dir}/sweep.pvd")
     return 0
+
+
+def _check_outputs(args) -> None:
+    """The output files must be distinct and writable before the first point is solved."""
+    from .cli import check_output_path
+
+    named = [(o, getattr(args, a)) for o, a in (("--csv", "csv"), ("--vpp", "vpp"), ("--plot", "plot"))
+             if getattr(args, a)]
+    seen: dict[Path, str] = {}
+    for option, value in named:
+        real = Path(value).resolve()
+        if real in seen:
+            raise CaseError(f"{option} {value}: is the same file as {seen[real]}; give each output its own path")
+        seen[real] = option
+    if args.vtu_dir and Path(args.vtu_dir).resolve() in seen:
+        raise CaseError(f"--vtu-dir {args.vtu_dir}: is the path of {seen[Path(args.vtu_dir).resolve()]}")
+    if args.vpp:
+        check_output_path("--vpp", args.vpp)
 
 
 def _check_plot_path(plot: str) -> None:

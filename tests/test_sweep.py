@@ -235,6 +235,7 @@ def test_resume_in_the_middle_of_a_line_rebuilds_the_warm_start_chain(reference_
     out = tmp_path / "r.csv"
     # rows 0, 1 and 4 done, and a torn last line as a killed writer leaves it
     out.write_text("".join([text[0], text[1], text[2], text[5]]) + text[6][:20])
+    (tmp_path / "r.csv.sweep.json").write_bytes((reference_csv.parent / "inproc.csv.sweep.json").read_bytes())
     run_sweep(CASE, ALPHA, out, overrides=FAST, resume=True)
     assert out.read_bytes() == reference_csv.read_bytes()
 
