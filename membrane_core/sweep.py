@@ -685,7 +685,10 @@ def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore
 
 
 def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False, rigid=False,
-              worker_timeout: float = WORKER_TIMEOUT) -> None:
+              worker_timeout: float = WORKER_TIMEOUT, task: Callable = None) -> None:
+    """Solve the chains on dask: ``task`` (default solve_point) per point, each depending
+    on the previous point of its chain; results go to ``emit`` as they complete."""
+    task = task or solve_point
     try:
         from distributed import Client, LocalCluster, wait
         from distributed.client import FutureCancelledError
@@ -718,7 +721,7 @@ def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=Fa
     try:
         for chain, prev in todo:
             for p in chain:
-                prev = client.submit(solve_point, case, list(overrides), keys, p, prev, want_vtu, rigid, pure=False,
+                prev = client.submit(task, case, list(overrides), keys, p, prev, want_vtu, rigid, pure=False,
                                      key=f"membrane-sweep-{token}-{p.index}")
                 futures.append(prev)
         index_of = {f.key: int(f.key.rsplit("-", 1)[1]) for f in futures}

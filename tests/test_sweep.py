@@ -343,3 +343,105 @@ def test_rigid_sweep_matches_rigid_solves(tmp_path):
         ref = solve_rigid(load_case(CASE, FAST + [f"flow.alpha_deg={a}"]))
         assert row["status"] == "converged" and float(row["CL"]) == ref.CL
         assert row["wrinkled_fraction"] == "" and row["max_displacement"] == "0.0"
+
+
+# ----------------------------------------------------------------------------- input checks
+def test_resume_refuses_other_fixed_overrides_or_another_case_text(reference_csv, tmp_path):
+    out = tmp_path / "h.csv"
+    run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, out, overrides=FAST, progress=False)
+    header = json.loads((tmp_path / "h.csv.sweep.json").read_text())
+    assert header["fixed"] == FAST and header["grid"] == {"flow.alpha_deg": ["4.0", "6.0"]}
+    with pytest.raises(CaseError, match="fixed --set overrides"):
+        run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, out, overrides=FAST + ["flow.speed=12"], resume=True)
+    with pytest.raises(CaseError, match="the grid"):
+        run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0, 8.0]}, out, overrides=FAST, resume=True)
+    with pytest.raises(CaseError, match="--rigid"):
+        run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, out, overrides=FAST, resume=True, rigid=True)
+    # the same file name with other contents is another case
+    case = tmp_path / "c.toml"
+    from membrane_core.case import CaseText
+    text = CaseText.read(CASE).text
+    case.write_text(text)
+    out2 = tmp_path / "c.csv"
+    run_sweep(str(case), {"flow.alpha_deg": [4.0]}, out2, overrides=FAST, progress=False)
+    case.write_text(text + "\n# edited\n")
+    with pytest.raises(CaseError, match="case file's contents"):
+        run_sweep(str(case), {"flow.alpha_deg": [4.0]}, out2, overrides=FAST, resume=True)
+    before = out.read_bytes()
+    with pytest.raises(CaseError, match="no .*sweep.json"):
+        (tmp_path / "h.csv.sweep.json").unlink()
+        run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, out, overrides=FAST, resume=True)
+    assert out.read_bytes() == before                         # refused, the rows untouched
+
+
+def test_vpp_must_not_overwrite_the_csv(tmp_path, capsys):
+    same = str(tmp_path / "s.csv")
+    argv = ["mainsail", "--set", "flow.awa_deg=30,40", "--csv", same, "--vpp", same, "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--vpp" in err and "same file as --csv" in err and err.count("\n") == 1
+    assert not Path(same).exists()
+    assert main(["mainsail", "--set", "flow.awa_deg=30,40", "--csv", str(tmp_path / "a.csv"), "--vpp",
+                 str(tmp_path / "no" / "v.csv")]) == 2
+    assert "folder" in capsys.readouterr().err and not (tmp_path / "a.csv").exists()
+
+
+def test_a_relative_case_path_is_solved_from_the_client_not_the_worker_cwd(dask_scheduler, tmp_path, monkeypatch):
+    """The workers run in another folder: the case's bytes travel with the task. A decoy of
+    the same name in the workers' folder would be solved instead if the path were sent."""
+    from membrane_core.case import CaseText
+    here = tmp_path / "client"
+    here.mkdir()
+    (here / "wing.toml").write_text(CaseText.read(CASE).text)
+    monkeypatch.chdir(here)
+    out = run_sweep("wing.toml", {"flow.alpha_deg": [4.0, 6.0]}, tmp_path / "rel.csv", overrides=FAST,
+                    scheduler=dask_scheduler, progress=False)
+    r = rows(out)
+    assert [x["status"] for x in r] == ["converged", "converged"]
+    ref = rows(run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, tmp_path / "ref.csv", overrides=FAST, progress=False))
+    assert [x["CL"] for x in r] == [x["CL"] for x in ref]
+
+
+def test_a_sweep_with_no_workers_ends_with_an_error_not_a_wait(tmp_path):
+    from membrane_core.sweep import ClusterError
+
+    sched_file = tmp_path / "scheduler.json"
+    p = subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                          "--no-dashboard", "--scheduler-file", str(sched_file)],
+                         env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while not sched_file.exists() or not sched_file.read_text().strip():
+            assert time.monotonic() - t0 < 30, "dask scheduler did not start"
+            time.sleep(0.1)
+        time.sleep(0.2)
+        t0 = time.monotonic()
+        with pytest.raises(ClusterError, match="no dask worker for 2 s, with 2 points"):
+            run_sweep(CASE, {"flow.alpha_deg": [4.0, 6.0]}, tmp_path / "w.csv", overrides=FAST,
+                      scheduler=str(sched_file), worker_timeout=2.0, progress=False)
+        assert time.monotonic() - t0 < 30
+        assert (tmp_path / "w.csv").read_text().startswith("flow.alpha_deg")   # the CSV is there to resume
+    finally:
+        _stop_group(p)
+
+
+def test_a_worker_that_keeps_dying_ends_with_one_line_and_the_rows_kept(tmp_path):
+    """Point 1 kills its worker process; with dask's retries used up (allowed-failures 0
+    here, 3 by default) the sweep stops with ClusterError and point 0's row stays."""
+    import dask
+
+    from membrane_core import sweep
+
+    def dies_on_point_1(case, overrides, keys, point, prev=None, vtu=False, rigid=False):
+        if point.index == 1:
+            os._exit(1)
+        return sweep.solve_point(case, overrides, keys, point, prev, vtu, rigid)
+
+    grid = {"flow.alpha_deg": [4.0, 6.0]}
+    pts = grid_points(grid)          # one chain: point 1 starts after point 0 is solved
+    got = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with pytest.raises(sweep.ClusterError, match="a worker died while solving grid point 1"):
+            sweep._run_dask(sweep.CaseText.read(CASE), FAST, list(grid), [(pts, None)],
+                            got.append, 1, None, task=dies_on_point_1)
+    assert [r[0] for r in got] == [0] and got[0][1]["status"] == "converged"
