@@ -489,6 +489,10 @@ def read_mesh(path: str | Path) -> Mesh:
             i = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
             raise MeshError(f"{path}: {node_label(i)} has a non-finite coordinate {points[i].tolist()}; "
                             "fix its coordinates")
+        if len(points) and np.abs(points).max() > MAX_COORDINATE:
+            i = int(np.argmax(np.abs(points).max(axis=1)))
+            raise MeshError(f"{path}: {node_label(i)} lies {np.abs(points[i]).max():.3g} m from the origin (more "
+                            f"than {MAX_COORDINATE:.0e} m); coordinates are metres: rescale the mesh")
         if not stl and len(points) > 1 and triangles.size:
             _refuse_coincident(path, points, node_label)
         return validate(points, triangles, source=str(path), node_label=node_label, element_label=element_label)
@@ -629,7 +633,7 @@ def _refuse_coincident(path: Path, points: np.ndarray, node_label) -> None:
 def _merge_coincident(points: np.ndarray, faces: list) -> tuple[np.ndarray, list]:
     """Merge coincident points (STL), numbering the merged nodes in order of first
     appearance in the faces."""
-    if not len(points) or not np.isfinite(points).all():
+    if not len(points) or not np.isfinite(points).all() or np.abs(points).max() > MAX_COORDINATE:
         return points, faces       # read_mesh reports the non-finite vertex
     scale = float(np.ptp(points, axis=0).max()) or 1.0
     key = np.round(points / (scale * 1e-9)).astype(np.int64)
