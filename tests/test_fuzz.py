@@ -109,7 +109,7 @@ def _overrides(overrides):
     return argv
 
 
-@campaign(80, st.lists(st.tuples(st.sampled_from(KEYS), values), min_size=1, max_size=3), st.booleans())
+@campaign(200, st.lists(st.tuples(st.sampled_from(KEYS), values), min_size=1, max_size=3), st.booleans())
 def test_random_overrides(overrides, rigid):
     argv = _overrides(overrides) + (["--rigid"] if rigid else ["--set", "solver.max_iterations=3"])
     assert_clean_exit(*run_cli(argv))
@@ -146,7 +146,7 @@ def dump(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-@campaign(60, st.data())
+@campaign(150, st.data())
 def test_malformed_case_files(tmp_path_factory, data):
     case = {k: (dict(v) if isinstance(v, dict) else v) for k, v in BASE.items()}
     table = data.draw(st.sampled_from(["mesh", "aero", "flow", "material", "solver"]))
@@ -173,7 +173,7 @@ points = st.one_of(st.tuples(coords, coords, coords),
                    st.sampled_from([(float("nan"), 0.0, 0.0), (1e200, 0.0, 0.0), (0.0, 0.0, 0.0)]))
 
 
-@campaign(150, st.integers(3, 9).flatmap(lambda n: st.tuples(
+@campaign(300, st.integers(3, 9).flatmap(lambda n: st.tuples(
     st.lists(st.tuples(coords, coords, coords), min_size=n, max_size=n),
     st.lists(st.tuples(st.integers(-1, n), st.integers(-1, n), st.integers(-1, n)), min_size=1, max_size=10),
     st.lists(st.integers(0, n - 1), min_size=1, max_size=n))))
@@ -203,7 +203,7 @@ def _case_for(tmp, mesh_name: str, te_nodes) -> str:
     return str(f)
 
 
-@campaign(120, st.lists(points, min_size=3, max_size=9), st.lists(faces, min_size=1, max_size=8), st.booleans(),
+@campaign(300, st.lists(points, min_size=3, max_size=9), st.lists(faces, min_size=1, max_size=8), st.booleans(),
        st.lists(st.integers(0, 8), min_size=1, max_size=3))
 def test_random_obj_files(tmp_path_factory, pts, fcs, slashes, te):
     tmp = tmp_path_factory.mktemp("obj")
@@ -219,7 +219,7 @@ def test_random_obj_files(tmp_path_factory, pts, fcs, slashes, te):
     assert_clean_exit(*run_cli(["solve", _case_for(tmp, "m.obj", te), "--rigid"]))
 
 
-@campaign(60, st.lists(points, min_size=3, max_size=8), st.lists(st.lists(st.integers(0, 7), min_size=3, max_size=4),
+@campaign(150, st.lists(points, min_size=3, max_size=8), st.lists(st.lists(st.integers(0, 7), min_size=3, max_size=4),
                                                           min_size=1, max_size=6),
        st.sampled_from(["vtu", "msh", "stl"]), st.lists(st.integers(0, 7), min_size=1, max_size=3))
 def test_random_meshio_files(tmp_path_factory, pts, cells, fmt, te):
@@ -249,7 +249,7 @@ sweep_keys = st.sampled_from(["flow.alpha_deg", "flow.speed", "mesh.divisions", 
                               "flow.heel_deg", "name"])
 
 
-@campaign(40, st.lists(st.tuples(sweep_keys, st.one_of(
+@campaign(80, st.lists(st.tuples(sweep_keys, st.one_of(
     st.tuples(number, number, number).map(lambda t: ":".join(map(str, t))),
     st.lists(number, min_size=1, max_size=3).map(lambda v: ",".join(map(str, v))))), min_size=1, max_size=2),
     st.sampled_from([None, "0", "1", "-2"]), st.sampled_from(["none", "same", "other"]))
