@@ -18,8 +18,15 @@ USER_ERRORS = (CaseError, MeshError, StructureError)
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, like every other input error
+        self.exit(EXIT_BAD_INPUT, f"membrane-wing: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="membrane-wing", description="Aeroelastic analysis of membrane wings.")
+    p = _Parser(prog="membrane-wing", description="Aeroelastic analysis of membrane wings.",
+                                epilog="exit status: 0 converged, 2 bad input, 3 ran but did not converge "
+                                       "(JSON still written), 4 sweep lost its dask workers, 130 interrupted")
     p.add_argument("--version", action="version", version=f"membrane-wing {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("cases", help="list the built-in cases")
@@ -28,14 +35,15 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--rigid", action="store_true", help="freeze the shape (pure aerodynamics)")
     s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case-file key by its dotted path (repeatable)")
-    s.add_argument("--json", metavar="PATH", help="write the result as JSON ('-' for stdout)")
+    s.add_argument("--json", metavar="PATH",
+                   help="write the result as JSON ('-' for stdout; keys in docs/results.md)")
     s.add_argument("--vtu", metavar="PATH", help="write the loaded mesh for ParaView")
     s.add_argument("--plot", metavar="PATH",
                    help="write a figure (.png/.pdf/.svg): pressure map, principal stresses, loaded vs unloaded shape")
     sub.add_parser("sweep", add_help=False,
                    help="one solve per grid point: sweep CASE --set KEY=START:STOP:STEP ... --csv PATH "
                         "[--workers N | --scheduler ADDRESS] [--resume] [--rigid] [--vpp PATH] [--plot PATH] "
-                        "[--vtu-dir DIR] (docs/sweep.md)")
+                        "[--vtu-dir DIR] [--worker-timeout S] (docs/sweep.md)")
     b = sub.add_parser("build-fmu", help="build and validate MembraneWing.fmu (same as python build_fmu.py)")
     b.add_argument("case", nargs="?", default="mainsail", help="case file or built-in case (default: mainsail)")
     b.add_argument("-o", "--output", default="dist/MembraneWing.fmu", help="FMU path")

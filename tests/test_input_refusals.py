@@ -230,3 +230,8 @@ def test_reference_chord_of_a_mesh_file(tmp_path, capsys):
 def test_a_set_into_a_missing_array_is_blamed_on_the_option(capsys):
     err = refused(["solve", "arrow-wing", "--set", "cable.0.EA=5"], capsys)
     assert err.startswith("membrane-wing: error: --set cable.0.EA: the case has no [[cable]] entries")
+
+
+@pytest.mark.parametrize("argv", [["solve"], ["frob"], ["solve", "arrow-wing", "--bogus"]])
+def test_command_line_mistakes_are_one_line(argv, capsys):
+    assert "--help" in refused(argv, capsys)
