@@ -78,6 +78,8 @@ def _range(item: str, text: str) -> list[int | float]:
     span = (stop - start) / step
     if span < -1e-9:
         raise CaseError(f"--set {item!r}: STEP {step} does not go from {start} towards {stop}")
+    if not span < MAX_POINTS:             # also a step so small that the count overflows
+        raise CaseError(f"--set {item!r}: {span:.3g} values is too many (at most {MAX_POINTS})")
     n = int(math.floor(span + 1e-9)) + 1   # inclusive stop, with float tolerance
     if n > MAX_POINTS:
         raise CaseError(f"--set {item!r}: {n} values is too many (at most {MAX_POINTS})")

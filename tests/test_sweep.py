@@ -56,6 +56,7 @@ def test_parse_grid_ranges_and_lists():
     ("flow.alpha_deg=", "no values"),
     ("flow..alpha=1,2", "bad key"),
     ("flow.alpha_deg=0:1e9:1", "too many"),
+    ("flow.alpha_deg=0:-1:-2.225073858507203e-309", "too many"),     # found by the campaign: inf values
 ])
 def test_parse_grid_errors_are_one_line(item, words):
     with pytest.raises(CaseError) as info:
