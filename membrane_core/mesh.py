@@ -5,7 +5,9 @@ elements, so structure and aerodynamics share nodes (Jackson & Christie 1987, se
 """
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -564,12 +566,16 @@ def _read_meshio(path: Path) -> tuple[np.ndarray, list, str]:
         import meshio
     except ImportError as exc:  # pragma: no cover - meshio is a core dependency
         raise MeshError("reading mesh files needs meshio: pip install meshio") from exc
+    said = io.StringIO()
     try:
-        # meshio's STL reader sniffs binary vs ASCII with a uint32 product that overflows
-        with np.errstate(all="ignore"):
+        # meshio's STL reader sniffs binary vs ASCII with a uint32 product that overflows;
+        # its readers print to stdout/stderr, and the VTU reader calls sys.exit on a bad file
+        with np.errstate(all="ignore"), contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
             m = meshio.read(path)
-    except Exception as exc:  # noqa: BLE001 - meshio raises many types for unreadable files
-        raise MeshError(f"{path}: meshio could not read it ({type(exc).__name__}: {_first_line(exc)}); "
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - meshio raises many types for unreadable files
+        why = _first_line(exc) if str(exc).strip() and not isinstance(exc, SystemExit) else \
+            (" ".join(said.getvalue().split())[:200] or type(exc).__name__)
+        raise MeshError(f"{path}: meshio could not read it ({type(exc).__name__}: {why}); "
                         "check the file and its suffix") from None
     kind = "STL" if path.suffix.lower() == ".stl" else path.suffix.lstrip(".").upper()
     points = np.asarray(m.points, float)

@@ -12,7 +12,8 @@ Strategies (what is drawn):
   the text written with a random encoding prefix (none, a UTF-8 BOM, a stray Latin-1 byte).
 - ``OBJ files``: 3-9 vertices from a small coordinate set plus NaN, 1e200 and coincident
   points; faces of 3-5 vertex numbers in -10..12 (0, negative, out of range, repeats),
-  optionally with v/vt/vn slashes.
+  optionally with v/vt/vn slashes, and the encoding prefixes of the case files.
+- ``garbage files``: up to 300 random bytes named .obj, .vtu, .msh, .stl, .ply or .xyz.
 - ``meshio files``: the same points and triangle/quad cells written as VTU, Gmsh 2.2 or
   ASCII STL.
 - ``sweep options``: 1-2 ``--set`` items built from ranges START:STOP:STEP of drawn numbers
@@ -204,12 +205,12 @@ def _case_for(tmp, mesh_name: str, te_nodes) -> str:
 
 
 @campaign(300, st.lists(points, min_size=3, max_size=9), st.lists(faces, min_size=1, max_size=8), st.booleans(),
-       st.lists(st.integers(0, 8), min_size=1, max_size=3))
-def test_random_obj_files(tmp_path_factory, pts, fcs, slashes, te):
+       st.lists(st.integers(0, 8), min_size=1, max_size=3), st.sampled_from([b"", b"\xef\xbb\xbf", b"# \xe9\n"]))
+def test_random_obj_files(tmp_path_factory, pts, fcs, slashes, te, prefix):
     tmp = tmp_path_factory.mktemp("obj")
     lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in pts]
     lines += ["f " + " ".join(f"{k}/1/1" if slashes else str(k) for k in f) for f in fcs]
-    (tmp / "m.obj").write_text("\n".join(lines) + "\n")
+    (tmp / "m.obj").write_bytes(prefix + ("\n".join(lines) + "\n").encode())
     try:
         mesh = read_mesh(tmp / "m.obj")
     except MeshError as exc:
@@ -242,6 +243,17 @@ def test_random_meshio_files(tmp_path_factory, pts, cells, fmt, te):
     except MeshError as exc:
         assert "\n" not in str(exc)
     assert_clean_exit(*run_cli(["solve", _case_for(tmp, f.name, te), "--rigid"]))
+
+
+@campaign(60, st.binary(max_size=300), st.sampled_from(["obj", "vtu", "msh", "stl", "ply", "xyz"]))
+def test_garbage_mesh_files(tmp_path_factory, data, fmt):
+    f = tmp_path_factory.mktemp("junk") / f"m.{fmt}"
+    f.write_bytes(data)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        try:
+            read_mesh(f)
+        except MeshError as exc:
+            assert "\n" not in str(exc) and str(f) in str(exc)
 
 
 number = st.one_of(st.integers(-5, 20), st.floats(-5, 20, allow_nan=False), st.sampled_from(["x", "", "nan", "1e9"]))

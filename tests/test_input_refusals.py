@@ -235,3 +235,11 @@ def test_a_set_into_a_missing_array_is_blamed_on_the_option(capsys):
 @pytest.mark.parametrize("argv", [["solve"], ["frob"], ["solve", "arrow-wing", "--bogus"]])
 def test_command_line_mistakes_are_one_line(argv, capsys):
     assert "--help" in refused(argv, capsys)
+
+
+def test_an_unreadable_vtu_is_one_line_not_meshio_exiting(tmp_path, capsys):
+    """meshio's VTU reader prints a panel and calls sys.exit(1) on a bad file (found by the campaign)."""
+    (tmp_path / "w.vtu").write_bytes(b"")
+    text = '[mesh]\nfile = "w.vtu"\n[aero]\nreference_chord = 1.0\n'
+    err = refused(["solve", case_file(tmp_path, text), "--rigid"], capsys)
+    assert "w.vtu: meshio could not read it" in err
