@@ -14,11 +14,14 @@ Wrinkling (tension-field theory, one state per element):
   strain e1* <= 0; wrinkled otherwise, with the exact tension-field stress
   S = Ed e1* n1 (x) n1 along the major principal strain direction n1 (Ed = E t). It is
   continuous at both state boundaries and its tangent is symmetric.
-- orthotropic: principal-stress projection: trial S_t = C e*; taut if its minor principal
-  value > 0, slack if its major principal value <= 0, wrinkled otherwise with
-  S = sigma1(S_t) n1 (x) n1 (the compressive principal stress dropped). Continuous; it
-  ignores the extra lateral relaxation a true tension field would allow (stiffer than
-  Roddeman's exact orthotropic solution), and its tangent P(S_t) C is NOT symmetric.
+- orthotropic: the same mixed criterion (taut if the minor principal trial stress > 0,
+  slack if the major principal strain e1* <= 0) and the exact tension field in between
+  (Roddeman et al. 1987): uniaxial stress sigma n (x) n whose elastic strain plus a
+  wrinkling contraction beta m (x) m (m across the wrinkles, beta <= 0) equals e*; solved
+  for (sigma, beta, angle of n) by Newton from the principal strain direction, so the
+  stress across the wrinkles vanishes and an orthotropic C that equals an isotropic one
+  gives the isotropic answer to round-off. Tangent from the implicit function theorem;
+  symmetric (the stress derives from the relaxed strain energy). Tested for E1/E2 up to 50.
 - residual stiffness: in wrinkled and slack elements S = (1 - eps) S_state + eps C e* with
   eps = 1e-4, tangent (1 - eps) D_state + eps C. It keeps a slack region non-singular and
   leaves stresses wrong by at most eps |C e*| (a compressive minor stress of order
@@ -29,10 +32,13 @@ Wrinkling (tension-field theory, one state per element):
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 RESIDUAL_STIFFNESS = 1e-4  # eps above: fraction of C kept in wrinkled and slack elements (see note)
 
@@ -140,7 +146,9 @@ class ElementMaterial:
 
     C: (m, 3, 3) N/m, Voigt plane-stress matrix. strain_offset: (m, 3) C^-1 p [1,1,0], the
     effective-strain shift from prestress. model: "isotropic" | "orthotropic" (which
-    wrinkling law). Ed: (m,) uniaxial stiffness E t (isotropic wrinkling), N/m.
+    wrinkling law). Ed: (m,) uniaxial stiffness E t, N/m (isotropic); for an orthotropic sheet
+    the effective stiffness sqrt(E1 E2) t (equal to E t when E1 = E2), used only as a scale:
+    the first-guess tension and the reported aeroelastic number Ed/(q c).
     """
 
     C: np.ndarray
@@ -204,7 +212,7 @@ def element_material(material: Isotropic | Orthotropic, frames: np.ndarray) -> E
                                 "it has no in-plane direction there")
         T = strain_rotation(np.arctan2(local[:, 1], local[:, 0]))
         C = np.einsum("mji,mjk,mkl->mil", T, Q, T)  # T^T Q T: same strain energy in both frames
-        Ed = np.zeros(m)
+        Ed = np.sqrt(E1 * E2)  # effective stiffness: tension scale of a first guess, AE = Ed/(q c)
         model = "orthotropic"
     else:
         raise MaterialError(f"unknown material type {type(material).__name__}")
@@ -242,6 +250,107 @@ def _dyads(n1: np.ndarray, n2: np.ndarray):
     return v1, u1, w, u12
 
 
+def _angle_forms(theta: np.ndarray):
+    """theta (m,) tension direction n = (cos, sin). Returns v = Voigt stress form of n n,
+    b = Voigt strain form of m m (m = n turned +90 deg) and their theta-derivatives, (m, 3) each."""
+    c2, s2 = np.cos(2.0 * theta), np.sin(2.0 * theta)
+    v = np.stack([0.5 * (1 + c2), 0.5 * (1 - c2), 0.5 * s2], -1)
+    b = np.stack([0.5 * (1 - c2), 0.5 * (1 + c2), -s2], -1)
+    dv = np.stack([-s2, s2, c2], -1)
+    db = np.stack([s2, -s2, -2.0 * c2], -1)
+    return v, b, dv, db
+
+
+def _tension_field_residual(Cinv, e, y):
+    """R = sigma C^-1 v + beta b - e (m, 3) and J = dR/d(sigma, beta, theta) (m, 3, 3)."""
+    v, b, dv, db = _angle_forms(y[:, 2])
+    a = np.einsum("mij,mj->mi", Cinv, v)
+    R = y[:, :1] * a + y[:, 1:2] * b - e
+    J = np.stack([a, b, y[:, :1] * np.einsum("mij,mj->mi", Cinv, dv) + y[:, 1:2] * db], -1)
+    return R, J
+
+
+def _tension_field_newton(Cinv, e, theta, iterations=40, rtol=1e-13):
+    """Newton on R(sigma, beta, theta) = 0 from angle theta ((sigma, beta) fitted to e).
+    Returns y (m, 3) = (sigma, beta, theta), J (m, 3, 3) = dR/dy at y, ok (m,) converged."""
+    v, b, _, _ = _angle_forms(theta)
+    AB = np.stack([np.einsum("mij,mj->mi", Cinv, v), b], -1)          # least-squares (sigma, beta)
+    sb = np.linalg.solve(np.einsum("mki,mkj->mij", AB, AB), np.einsum("mki,mk->mi", AB, e)[..., None])[..., 0]
+    y = np.column_stack([sb, theta])
+    scale = np.linalg.norm(e, axis=1)
+    for _ in range(iterations + 1):
+        R, J = _tension_field_residual(Cinv, e, y)
+        ok = np.linalg.norm(R, axis=1) <= rtol * scale
+        if ok.all() or _ == iterations:
+            break
+        dy = -np.linalg.solve(J, R[..., None])[..., 0]
+        dy[:, 2] = np.clip(dy[:, 2], -0.3, 0.3)                      # damp the angle update
+        y = np.where(ok[:, None], y, y + dy)
+    return y, J, ok
+
+
+def _relaxed_energy(C, e, theta):
+    """Energy (m, t) of e less the best wrinkling contraction beta <= 0 across the angle
+    theta (m, t): the tension field minimises it over the angle."""
+    _, b, _, _ = _angle_forms(theta)
+    Cb = np.einsum("mij,m...j->m...i", C, b)
+    beta = np.minimum(0.0, np.einsum("m...i,mi->m...", Cb, e) / np.einsum("m...i,m...i->m...", Cb, b))
+    r = e.reshape(e.shape[:1] + (1,) * (b.ndim - 2) + (3,)) - beta[..., None] * b
+    return 0.5 * np.einsum("m...i,mij,m...j->m...", r, C, r)
+
+
+def _minimum_energy_angle(C, e, samples=180, sections=80):
+    """Angle (m,) of the tension field by minimising the relaxed energy: a scan over
+    [0, pi), then golden-section search around the best sample. Used when Newton from the
+    principal strain direction fails (strong anisotropy makes the root sharp)."""
+    m = len(e)
+    step = np.pi / samples
+    th = np.arange(samples) * step
+    j = np.argmin(_relaxed_energy(C, e, np.broadcast_to(th, (m, samples))), axis=1)
+    lo, hi = th[j] - step, th[j] + step
+    ratio = 0.5 * (np.sqrt(5.0) - 1.0)
+    for _ in range(sections):
+        t1, t2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+        left = _relaxed_energy(C, e, t1) < _relaxed_energy(C, e, t2)
+        hi, lo = np.where(left, t2, hi), np.where(left, lo, t1)
+    return 0.5 * (lo + hi)
+
+
+def tension_field(C: np.ndarray, e: np.ndarray, theta0: np.ndarray):
+    """Exact tension-field stress of a general (orthotropic) sheet and its tangent.
+
+    A wrinkled element carries uniaxial tension sigma along a direction n; its strain e is
+    the elastic strain of that stress plus a wrinkling strain beta m m across it (beta < 0,
+    the surplus width taken up by the wrinkles, m perpendicular to n):
+        e = sigma C^-1 v(n) + beta b(m)        (Roddeman et al. 1987)
+    three equations for sigma, beta and the angle theta of n, so the stress across the
+    wrinkles (m.S.m and n.S.m) vanishes exactly. Solved by Newton from theta0 (the major
+    principal strain direction, the exact answer for an isotropic sheet); the tangent
+    follows from the implicit function theorem, dy/de = J^-1, S = sigma v(theta):
+        D = [v, 0, sigma dv/dtheta] J^-1   (symmetric: S derives from the relaxed energy).
+    C (m, 3, 3) N/m, e (m, 3) effective strain, theta0 (m,) rad -> S (m, 3), D (m, 3, 3).
+    """
+    if len(e) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3, 3))
+    Cinv = np.linalg.inv(C)
+    y, J, ok = _tension_field_newton(Cinv, e, theta0)
+    tol = 1e-9 * np.linalg.norm(e, axis=1)     # beta -> 0 at the taut boundary: allow round-off
+    good = ok & (y[:, 0] >= 0.0) & (y[:, 1] <= tol)
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        # rare (strong anisotropy): start again from the angle of least relaxed energy
+        theta = _minimum_energy_angle(C[bad], e[bad])
+        yb, Jb, okb = _tension_field_newton(Cinv[bad], e[bad], theta, iterations=3, rtol=1e-9)
+        fix = okb & (yb[:, 0] >= 0.0) & (yb[:, 1] <= tol[bad])
+        y[bad[fix]], J[bad[fix]], good[bad[fix]] = yb[fix], Jb[fix], True
+    if not good.all():
+        log.warning("tension field: no wrinkling solution for %d element(s); kept the nearest root",
+                    int((~good).sum()))
+    v, _, dv, _ = _angle_forms(y[:, 2])
+    M = np.stack([v, np.zeros_like(v), y[:, :1] * dv], -1)
+    return y[:, :1] * v, np.einsum("mij,mjk->mik", M, np.linalg.inv(J))
+
+
 def stress_and_tangent(mat: ElementMaterial, strain: np.ndarray):
     """2nd-PK stress resultant, consistent tangent and wrinkling state.
 
@@ -268,16 +377,12 @@ def stress_and_tangent(mat: ElementMaterial, strain: np.ndarray):
         Dw = Ed[:, None, None] * (np.einsum("mi,mj->mij", v1, v1)
                                   + (2.0 * e1[k] / (e1[k] - e2[k]))[:, None, None] * np.einsum("mi,mj->mij", w, w))
     else:
-        s1, s2, n1, n2 = principal_2x2(S_trial, 1.0)
-        slack = s1 <= 0.0
+        s1, s2, _, _ = principal_2x2(S_trial, 1.0)
+        e1, _, n1, _ = principal_2x2(e, 2.0)
+        slack = e1 <= 0.0
         wrinkled = (s2 <= 0.0) & ~slack
         k = np.flatnonzero(wrinkled)
-        v1, u1, w, u12 = _dyads(n1[k], n2[k])
-        # S = s1 n1n1 with ds1 = u1.dS_t, dn1 = n2 (u12.dS_t)/(s1 - s2): P = dS/dS_t, D = P C
-        Sw = s1[k][:, None] * v1
-        P = (np.einsum("mi,mj->mij", v1, u1)
-             + (2.0 * s1[k] / (s1[k] - s2[k]))[:, None, None] * np.einsum("mi,mj->mij", w, u12))
-        Dw = np.einsum("mij,mjk->mik", P, C[k])
+        Sw, Dw = tension_field(C[k], e[k], np.arctan2(n1[k, 1], n1[k, 0]))
     eps = mat.residual
     S[k] = (1.0 - eps) * Sw + eps * S_trial[k]
     D[k] = (1.0 - eps) * Dw + eps * C[k]
