@@ -104,8 +104,9 @@ def structure_fields(sr: StructureResult) -> dict:
     return {
         "reactions": {k: tuple(float(t) for t in v) for k, v in sr.reactions.items()},
         "cable_tension": dict(sr.cable_tension),
-        "stress": {"max_principal": float(sig.max()), "min_principal": float(sig.min())},
+        "stress": dict(sr.stress_summary),
         "wrinkled_fraction": sr.wrinkled_fraction, "slack_fraction": sr.slack_fraction,
+        "stable": sr.stable, "smallest_eigenvalue": sr.smallest_eigenvalue,
         "fields": {"principal_stress": sig, "principal_direction": sr.principal_direction, "state": sr.state,
                    "principal_strain": sr.principal_strain, "displacement": sr.displacement},
     }

@@ -39,9 +39,13 @@ from .loads import pressure_forces, skew
 from .membrane import assemble_vector, element_dofs, membrane_response
 from .cables import cable_response
 from .newton import newton
-from .structure import DEFAULT_REGULARIZATION, StructuralModel, StructureResult, mode_namer, structure_result
+from .stability import Stability, assess
+from .structure import (DEFAULT_REGULARIZATION, StructuralModel, StructureResult, mode_namer, structure_result,
+                        unstable_reason)
 
 log = logging.getLogger(__name__)
+
+STALL_ITERATIONS = 15  # a Newton attempt that has not halved its residual in this many iterations stops
 
 
 @dataclass(frozen=True, eq=False)
@@ -310,6 +314,32 @@ def tension_start(model: AeroelasticModel, lam: float, cache: _InfluenceCache) -
     return u1 / tension
 
 
+def fold_ahead(path: list[tuple[float, float]], target: float) -> str:
+    """Why the load path folds before `target`, or "" if it need not.
+
+    path: (load factor, smallest tangent eigenvalue) of the converged ramp steps. Near a
+    fold (limit point) the eigenvalue vanishes like sqrt(lambda_c - lambda), so its square
+    is linear in lambda: the last two points extrapolate lambda_c."""
+    if len(path) < 2:
+        return ""
+    (la, ea), (lb, eb) = path[-2], path[-1]
+    if not (0.0 < eb < ea):
+        return ""
+    lam_c = lb + eb**2 * (lb - la) / (ea**2 - eb**2)
+    if lam_c >= target:
+        return ""
+    return (f"the smallest tangent eigenvalue fell from {ea:.4g} N/m at load factor {la:.4g} to {eb:.4g} N/m at "
+            f"{lb:.4g} and extrapolates to zero (a fold of the equilibrium path) at load factor {lam_c:.4g}")
+
+
+def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: _InfluenceCache,
+                          lam: float = 1.0) -> Stability | None:
+    """Stability of the coupled equilibrium q at load factor lam from its reduced tangent
+    (with the case's aerodynamic stiffness; `full` is the complete linearisation)."""
+    K = coupled_residual(model, lam, cache)(q)[1]
+    return assess(K() if callable(K) else K)
+
+
 def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load_steps: int | None = None,
                   max_halvings: int = 6, warm_iterations: int | None = None) -> CoupledResult:
     """Aeroelastic equilibrium. Starts tried in turn: x0 (n, 3) m, a warm start, given
@@ -355,11 +385,14 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     regularization = 0.0 if warm else DEFAULT_REGULARIZATION
     done_steps = 0
     res = None
+    path: list[tuple[float, float]] = []   # (load factor, smallest eigenvalue) along the ramp
+    fold = ""
     while True:
         target = lam if warm and done_steps == 0 else min(1.0, lam + dlam)
         res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance,
                      max_iter=budget if warm and done_steps == 0 else st.max_iterations,
-                     line_search=st.line_search, regularization=regularization, mode_namer=namer)
+                     line_search=st.line_search, regularization=regularization, mode_namer=namer,
+                     stall=STALL_ITERATIONS)
         iterations += res.iterations
         history.extend(res.residual_history if not history else res.residual_history[1:])
         if res.converged:
@@ -367,6 +400,12 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
             done_steps += 1
             if lam >= 1.0:
                 break
+            stab = equilibrium_stability(model, q, cache, lam)
+            if stab is not None:
+                path.append((lam, stab.smallest_real))
+                if not stab.stable:
+                    fold = f"the equilibrium path lost stability at load factor {lam:.4g} ({stab.describe()})"
+                    break
             continue
         notes.append(f"load factor {target:.4g}: {res.reason}" if not (warm and done_steps == 0)
                      else f"{label}: {res.reason}")
@@ -380,18 +419,27 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
                 q = np.zeros(rmap.n_dof)
                 regularization = DEFAULT_REGULARIZATION
             continue
-        if halvings >= max_halvings:
+        fold = fold_ahead(path, target)
+        if fold or halvings >= max_halvings:
             break
         halvings += 1
         dlam *= 0.5
     converged = bool(res.converged and lam >= 1.0)
+    status = "converged" if converged else "luffing" if fold else "not_converged"
     x = rmap.positions(x_ref, q if converged else res.q, lam if converged else min(1.0, lam + dlam))
+    stab = equilibrium_stability(model, q, cache) if converged else None
+    if converged:
+        reason = unstable_reason(stab, res.reason)
+    elif fold:
+        reason = (f"luffing: no stable equilibrium at the full dynamic pressure; {fold}; "
+                  f"{iterations} iterations; last attempt: {notes[-1] if notes else res.reason}")
+    else:
+        reason = "; ".join(notes[-3:]) or res.reason
     sol = aero_solution(model, x, cache)
     srf = structure_result(st, x, q if converged else res.q, pressure=sol.pressure_jump,
                            extra_force=edge_nodal_forces(model.lattice, st.mesh.n_nodes, sol.edge_force),
-                           converged=converged, status="converged" if converged else "not_converged",
-                           reason=res.reason if converged else "; ".join(notes[-3:]) or res.reason,
-                           iterations=iterations, history=history)
+                           converged=converged, status=status, reason=reason, iterations=iterations,
+                           history=history, stability=stab)
     return CoupledResult(structure=srf, aero=sol, converged=converged, status=srf.status, reason=srf.reason,
                          iterations=iterations, residual_history=tuple(history), influence_builds=cache.builds,
                          load_steps=done_steps, log=tuple(notes))

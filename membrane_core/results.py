@@ -37,6 +37,8 @@ class Result:
     wrinkled_fraction: float | None = None
     slack_fraction: float | None = None
     reason: str = ""
+    stable: bool | None = None                         # statically stable equilibrium; None: not assessed (rigid)
+    smallest_eigenvalue: float | None = None           # N/m, real part, reduced tangent (stability.py)
     extra: Mapping[str, float] = field(default_factory=dict)   # frame-specific scalars
     fields: Mapping[str, np.ndarray] = field(default_factory=dict, repr=False)
 
@@ -63,6 +65,7 @@ class Result:
             "stress": None if self.stress is None else {k: _num(v) for k, v in self.stress.items()},
             "wrinkled_fraction": _num(self.wrinkled_fraction), "slack_fraction": _num(self.slack_fraction),
             "max_displacement": _num(self.max_displacement),
+            "stable": self.stable, "smallest_eigenvalue": _num(self.smallest_eigenvalue),
             "n_nodes": self.mesh.n_nodes, "n_elements": self.mesh.n_elements,
         }
         out.update({k: _num(v) for k, v in self.extra.items()})

@@ -25,6 +25,7 @@ from .membrane import (ReferenceGeometry, SparsePattern, assemble_vector, elemen
 from .mesh import Mesh, MeshError
 from .newton import newton
 from .restraints import RestraintGroup, RestraintMap, make_restraints, reactions, removed_basis
+from .stability import Stability, assess
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,10 @@ class StructureResult:
     principal_direction (m, 2, 3) current-configuration unit vectors; strain (m, 3)
     Green-Lagrange Voigt [E11, E22, 2E12] in the element reference frame;
     principal_strain (m, 2); state (m,) 0 taut / 1 wrinkled / 2 slack; wrinkled_fraction,
-    slack_fraction by reference area; max_displacement m.
+    slack_fraction by reference area; max_displacement m; stable: the equilibrium is
+    statically stable (stability.py; None when not assessed, e.g. not converged);
+    smallest_eigenvalue: real part of the tangent eigenvalue nearest zero with the smallest
+    real part, N/m; stress_summary: the scalar stress measures of stress_measures(), N/m.
     """
 
     positions: np.ndarray
@@ -96,6 +100,9 @@ class StructureResult:
     wrinkled_fraction: float
     slack_fraction: float
     max_displacement: float
+    stable: bool | None = None
+    smallest_eigenvalue: float | None = None
+    stress_summary: Mapping[str, float] | None = None
 
 
 # ------------------------------------------------------------------------- building
@@ -350,13 +357,19 @@ def solve_structure(model: StructuralModel, pressure: float | np.ndarray | None 
             break
     reason = res.reason if steps == 1 else f"load step {s}/{steps}: {res.reason}"
     x = rmap.positions(x_ref, q, lam)
+    stab = None
+    if res.converged:
+        stab = assess(reduced_residual(model, p, lam)(q)[1])
+        reason = unstable_reason(stab, reason)
     return structure_result(model, x, q, pressure=lam * p, load_factor=lam, converged=res.converged,
-                            status=res.status, reason=reason, iterations=iterations, history=history)
+                            status=res.status, reason=reason, iterations=iterations, history=history,
+                            stability=stab)
 
 
 def structure_result(model: StructuralModel, x: np.ndarray, q: np.ndarray, *, pressure: np.ndarray,
                      load_factor: float = 1.0, extra_force: np.ndarray | None = None, converged: bool,
-                     status: str, reason: str, iterations: int, history: list[float]) -> StructureResult:
+                     status: str, reason: str, iterations: int, history: list[float],
+                     stability: Stability | None = None) -> StructureResult:
     """Stresses, states, reactions and cable tensions at positions x under the given
     pressure (m,) Pa and extra nodal forces (n, 3) N (the coupled solve's edge forces)."""
     r_x, _, st = full_residual(model, x, pressure, load_factor, tangent=False, extra_force=extra_force)
@@ -373,4 +386,47 @@ def structure_result(model: StructuralModel, x: np.ndarray, q: np.ndarray, *, pr
         principal_strain=principal_strains(resp.strain), state=resp.state,
         wrinkled_fraction=float(area[resp.state == WRINKLED].sum() / area.sum()),
         slack_fraction=float(area[resp.state == SLACK].sum() / area.sum()),
-        max_displacement=float(np.linalg.norm(u, axis=1).max()))
+        max_displacement=float(np.linalg.norm(u, axis=1).max()),
+        stress_summary=stress_measures(sig, area),
+        stable=None if stability is None else stability.stable,
+        smallest_eigenvalue=None if stability is None else stability.smallest_real)
+
+
+STRESS_PERCENTILE = 99.0  # area-weighted percentile of the stress measures (see stress_measures)
+
+
+def area_percentile(values: np.ndarray, area: np.ndarray, percent: float) -> float:
+    """The value below which `percent` % of the area lies: values (m,) per element, area (m,)
+    m^2. Elements are sorted by value and each value is placed at the middle of its own
+    area share, then interpolated linearly, so the measure is continuous as the mesh
+    refines (an element-wise maximum is not)."""
+    order = np.argsort(values)
+    v, w = values[order], area[order]
+    mid = (np.cumsum(w) - 0.5 * w) / w.sum()
+    return float(np.interp(percent / 100.0, mid, v))
+
+
+def stress_measures(principal: np.ndarray, area: np.ndarray) -> dict[str, float]:
+    """Scalar stress measures, N/m, from the principal Cauchy stress resultants (m, 2) and
+    the reference element areas (m,).
+
+    A point support (a clew or head held at one node) is a stress singularity: the largest
+    element stress there grows without bound as the mesh refines. The area-weighted
+    percentiles converge instead: `max_principal` is the major principal stress exceeded
+    on 1 % of the sail's area (99th percentile), `max_principal_p95` on 5 %;
+    `min_principal` is the minor principal stress below which 1 % of the area lies (1st
+    percentile; about zero in a wrinkled sail). `max_principal_element` and
+    `min_principal_element` are the raw element extremes, kept for reference only."""
+    s1, s2 = principal[:, 0], principal[:, 1]
+    return {"max_principal": area_percentile(s1, area, STRESS_PERCENTILE),
+            "min_principal": area_percentile(s2, area, 100.0 - STRESS_PERCENTILE),
+            "max_principal_p95": area_percentile(s1, area, 95.0),
+            "max_principal_element": float(s1.max()), "min_principal_element": float(s2.min())}
+
+
+def unstable_reason(stability: Stability | None, reason: str) -> str:
+    """The reason of a converged solve, prefixed when the equilibrium is not stable."""
+    if stability is None or stability.stable:
+        return reason
+    return (f"unstable equilibrium ({stability.describe()}; a sheet without tension or a luffing sail): "
+            f"{reason}")

@@ -1,0 +1,115 @@
+"""Static stability of an equilibrium from its reduced tangent K_q = dr/dq.
+
+An equilibrium is statically stable when every eigenvalue of K_q has a positive real
+part: a small displacement is then resisted. With follower and aerodynamic loads K_q is
+not symmetric; a real eigenvalue that reaches zero along a load path is a fold (limit
+point) or a divergence, where the steady branch ends - for a sail, the luffing limit.
+
+We take the few eigenvalues of K_q nearest zero by shift-invert Arnoldi
+(scipy.sparse.linalg.eigs, shift slightly below zero so an exactly singular tangent - a
+flat, stress-free sheet - still factors) and the sign of det K_q from an LU factorisation
+(the parity of the number of negative real eigenvalues, which catches an odd count far from
+zero). A membrane's spectrum spans the in-plane stiffness (Ed) down to the out-of-plane
+stiffness (tension / element size^2), so the eigenvalues that decide stability are the
+small ones the shift-invert finds first. Cost: one sparse or dense LU of K_q plus a few
+dozen solves with it (docs/coupled.md has the measured times).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+log = logging.getLogger(__name__)
+
+NEUTRAL = 1e-10  # eigenvalues with real part below this fraction of mean |diag K| count as zero
+EIGENVALUES = 6  # how many eigenvalues nearest zero are taken
+
+
+@dataclass(frozen=True, eq=False)
+class Stability:
+    """stable: all eigenvalues found have real part > NEUTRAL * scale and det K_q > 0;
+    smallest: the eigenvalue of smallest real part among those nearest zero, N/m
+    (complex); scale: mean |diag K_q|, N/m; negative: how many of those found have a
+    negative real part; determinant_sign: +1 or -1 (0 if the LU failed)."""
+
+    stable: bool
+    smallest: complex
+    scale: float
+    negative: int
+    determinant_sign: int
+
+    @property
+    def smallest_real(self) -> float:
+        return float(np.real(self.smallest))
+
+    def describe(self) -> str:
+        return (f"smallest tangent eigenvalue {self.smallest_real:.4g} N/m "
+                f"({self.smallest_real / self.scale:.2e} of the mean diagonal stiffness)")
+
+
+def _det_sign_sparse(lu) -> int:
+    d = lu.U.diagonal()
+    sign = np.prod(np.sign(d)) * _perm_sign(lu.perm_r) * _perm_sign(lu.perm_c)
+    return int(sign)
+
+
+def _perm_sign(p: np.ndarray) -> int:
+    p = np.asarray(p)
+    seen = np.zeros(len(p), bool)
+    sign = 1
+    for i in range(len(p)):
+        if seen[i]:
+            continue
+        j, length = i, 0
+        while not seen[j]:
+            seen[j] = True
+            j = p[j]
+            length += 1
+        if length % 2 == 0:
+            sign = -sign
+    return sign
+
+
+def assess(K) -> Stability | None:
+    """Stability of the equilibrium whose reduced tangent is K (k, k), sparse or dense, N/m;
+    None if the eigenvalue iteration fails (logged)."""
+    try:
+        return _assess(K)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError, spla.ArpackError) as exc:
+        log.warning("stability: eigenvalues of the tangent not found (%s)", exc)
+        return None
+
+
+def _assess(K) -> Stability:
+    n = K.shape[0]
+    diag = np.abs(K.diagonal()) if sp.issparse(K) else np.abs(np.diag(K))
+    scale = float(diag.mean()) if n else 1.0
+    scale = scale if scale > 0 else 1.0
+    shift = -1e-9 * scale
+    if sp.issparse(K):
+        A = (K - shift * sp.identity(n, format="csc")).tocsc()
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01, options={"SymmetricMode": True})
+        det_sign = _det_sign_sparse(lu)
+        op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
+    else:
+        A = np.asarray(K, float) - shift * np.eye(n)
+        lu = sla.lu_factor(A, check_finite=False)
+        d = np.diag(lu[0])
+        det_sign = int((-1) ** np.sum(lu[1] != np.arange(n)) * np.prod(np.sign(d)))
+        op = spla.LinearOperator((n, n), matvec=lambda b: sla.lu_solve(lu, b, check_finite=False), dtype=float)
+    k = min(EIGENVALUES, n - 2)
+    if k < 1:
+        w = np.linalg.eigvals(K.toarray() if sp.issparse(K) else np.asarray(K, float))
+    else:
+        # eigenvalues mu of (K - shift)^-1 largest in modulus <-> eigenvalues of K nearest the shift
+        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8)
+        w = shift + 1.0 / mu
+    smallest = complex(w[np.argmin(w.real)])
+    negative = int(np.sum(w.real < 0))
+    stable = bool(smallest.real > NEUTRAL * scale and det_sign > 0)
+    return Stability(stable=stable, smallest=smallest, scale=scale, negative=negative, determinant_sign=det_sign)

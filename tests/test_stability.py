@@ -1,0 +1,102 @@
+"""Static stability of equilibria (stability.py) and the fold test of the load ramp.
+
+References: matrices with a known spectrum; the dense eigenvalues of the coupled tangent
+(numpy); a flat stress-free membrane has no out-of-plane stiffness (a classical fact: its
+geometric stiffness is the stress, zero); a fold (limit point) of a one-parameter path has
+an eigenvalue vanishing like sqrt(lambda_c - lambda).
+"""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from membrane_core import coupled
+from membrane_core.analysis import build_aeroelastic, solve
+from membrane_core.case import load_case
+from membrane_core.coupled import fold_ahead
+from membrane_core.stability import assess
+
+
+def spectrum_matrix(eigenvalues, seed=3):
+    """A non-symmetric matrix V diag(w) V^-1 with the given (real) eigenvalues."""
+    rng = np.random.default_rng(seed)
+    n = len(eigenvalues)
+    V = np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    return V @ np.diag(eigenvalues) @ np.linalg.inv(V)
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_assess_finds_the_eigenvalue_nearest_zero_and_its_sign(sparse):
+    w = np.r_[0.5, np.linspace(10.0, 1e6, 38)]
+    K = spectrum_matrix(w)
+    s = assess(sp.csr_matrix(K) if sparse else K)
+    assert s.stable and s.smallest_real == pytest.approx(0.5, rel=1e-8) and s.determinant_sign == 1
+    w[0] = -0.5
+    s = assess(sp.csr_matrix(spectrum_matrix(w)) if sparse else spectrum_matrix(w))
+    assert not s.stable and s.smallest_real == pytest.approx(-0.5, rel=1e-8) and s.determinant_sign == -1
+
+
+def test_assess_a_complex_pair_with_negative_real_part_is_unstable():
+    K = np.diag(np.linspace(1.0, 100.0, 20))
+    K[:2, :2] = [[-0.2, 3.0], [-3.0, -0.2]]        # eigenvalues -0.2 +- 3i
+    s = assess(K)
+    assert not s.stable and s.smallest.real == pytest.approx(-0.2) and abs(s.smallest.imag) == pytest.approx(3.0)
+    assert s.determinant_sign == 1                 # the determinant alone would miss it
+
+
+def test_assess_a_singular_tangent_is_not_stable():
+    K = np.diag(np.r_[0.0, np.linspace(1.0, 10.0, 15)])
+    s = assess(K)
+    assert not s.stable and abs(s.smallest_real) < 1e-12
+
+
+def test_flat_unloaded_sheet_at_zero_incidence_is_not_a_stable_equilibrium():
+    # the triangular sail at alpha = 0 is loaded by nothing and stays flat and stress-free:
+    # an exact equilibrium without out-of-plane stiffness (and, with the full aerodynamic
+    # stiffness, a negative one), so it must come back stable = False
+    case = load_case("triangular-sail", ["flow.alpha_deg=0"])
+    for kind in ("follower", "full"):
+        r = solve(replace(case, solver=replace(case.solver, aero_stiffness=kind)))
+        assert r.status == "converged" and r.stable is False, (kind, r.reason)
+        assert r.smallest_eigenvalue <= 1e-12 and "unstable equilibrium" in r.reason
+        assert r.to_json()["stable"] is False
+
+
+def test_loaded_sail_is_stable_and_its_smallest_eigenvalue_is_the_dense_one():
+    case = load_case("triangular-sail")
+    case = replace(case, solver=replace(case.solver, aero_stiffness="full"))
+    r = solve(case)
+    assert r.converged and r.stable is True and "unstable" not in r.reason
+    model, _ = build_aeroelastic(case)
+    st = model.structure
+    q = st.restraints.T.T @ (r.nodes - st.mesh.nodes - st.restraints.prescribed).ravel()
+    K = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    w = np.linalg.eigvals(K)
+    assert r.smallest_eigenvalue == pytest.approx(w.real.min(), rel=1e-7)
+    assert solve(case, rigid=True).stable is None
+
+
+def test_fold_extrapolation_recovers_a_square_root_fold():
+    lam_c, c = 0.8437, 37.0
+    path = [(lam, c * np.sqrt(lam_c - lam)) for lam in (0.5, 0.75)]
+    text = fold_ahead(path, 1.0)
+    assert "0.8437" in text
+    assert fold_ahead(path, 0.84) == ""                  # the fold lies beyond the target
+    assert fold_ahead([(0.5, 3.0), (0.75, 4.0)], 1.0) == ""   # a stiffening path has no fold
+    assert fold_ahead(path[:1], 1.0) == ""
+
+
+@pytest.mark.slow
+def test_mainsail_below_its_fold_reports_luffing_quickly():
+    # 400 elements: stable down to AWA 21 deg (smallest eigenvalue 13 N/m); the drawing
+    # branch ends in a fold near 20.3 deg (docs/benchmarks.md). Below it the solve must say
+    # "luffing" instead of spending 750-880 iterations on halved load steps
+    case = load_case("mainsail", ["mesh.divisions=[20]"])
+    r21 = solve(replace(case, flow=replace(case.flow, awa_deg=21.0)))
+    assert r21.converged and r21.stable
+    for awa in (20.0, 18.0):
+        r = solve(replace(case, flow=replace(case.flow, awa_deg=awa)), x0=r21.nodes, warm_iterations=20)
+        assert r.status == "luffing", r.reason
+        assert r.iterations < 250, r.iterations
+        assert "fold" in r.reason
