@@ -1,9 +1,25 @@
-"""MembraneWing: the membrane-wing solver as an FMI 2.0 co-simulation slave (pythonfmu).
+"""MembraneWing solver worker: the Python side of MembraneWing.fmu.
 
-A thin layer: it registers the variables (names, units, causality are the contract in
-README.md) and maps them to membrane_core.cosim. All physics lives in membrane_core,
-which travels in this FMU's resources together with the case file (case.toml).
-No exception leaves this class: a failure is logged and turned into a discarded step.
+The FMU's native FMI layer (native/fmi2_membrane_wing.c, binaries/linux64/MembraneWing.so)
+starts this script once per instance, in a process of its own:
+
+    <python> MembraneWing.py <resources folder>      protocol on file descriptor 3
+
+and talks to it over a socket, one text line per message. All physics lives in
+membrane_core (membrane_core.fmi, membrane_core.cosim), which travels in the FMU's
+resources together with the case file; this script only maps the lines to those calls.
+
+    worker -> layer at start:  var T C V MIN MAX NAME START   (one per variable, in value-reference order)
+                               ready | fail MESSAGE
+    layer -> worker:           init VALUES | step T H VALUES | reset | getstate | setstate STATE | quit
+    worker -> layer, reply:    log LEVEL MESSAGE ... then  end STATUS [VALUES | STATE]
+
+T is R, I, B or S (Real, Integer, Boolean, String); C is p, i or o (parameter, input,
+output); V is f, c or d (fixed, continuous, discrete); MIN/MAX are numbers or "-".
+VALUES are every variable's value in value-reference order (reals as Python repr,
+booleans 0/1, strings and MESSAGE and STATE hex-encoded UTF-8, "-" for empty). STATUS is
+ok, warning, discard or error. No exception leaves this script: one becomes `end error`
+with a message, and the layer decides the FMI status.
 """
 from __future__ import annotations
 
@@ -12,124 +28,132 @@ import os
 import sys
 import traceback
 
-from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
-from pythonfmu.enums import Fmi2Status
-
-# Hosts that load this FMU several times in one process aborted at exit with heap
-# corruption in about half the runs when the BLAS libraries loaded here ran thread pools
-# (README, "Known hazards"); with OPENBLAS_NUM_THREADS=1 the measured rate was zero. The
-# variable only reaches the BLAS libraries this FMU loads itself (scipy's), not a copy the
-# host loaded before; a host that set it keeps its choice.
+# One BLAS thread: the worker runs one solve at a time, and on a shared machine a BLAS
+# thread pool per FMU instance only oversubscribes the cores. A caller that set it keeps its choice.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-# Prefer the membrane_core bundled in this FMU's resources over any installed copy.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
-
-from membrane_core import __version__  # noqa: E402
-from membrane_core import fmi  # noqa: E402
+HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-class MembraneWing(Fmi2Slave):
-    author = "membrane-wing developers"
-    description = ("Quasi-static aeroelastic membrane wing (triangular vortex lattice + nonlinear membrane FE, "
-                   "Jackson & Christie 1987): each communication point is the equilibrium for the current inputs")
-    license = "MIT"
-    version = __version__
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1.0)
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.model = fmi.load_model(self.resources or _HERE)
-        for v in self.model.variables:
-            kind = {"Real": UnitReal, "Integer": Integer, "Boolean": Boolean, "String": String}[v.type]
-            extra = {"unit": v.unit, "min": v.min, "max": v.max} if v.type == "Real" else {}
-            var = kind(v.name, causality=getattr(Fmi2Causality, v.causality),
-                       variability=getattr(Fmi2Variability, v.variability),
-                       initial=None if v.initial is None else getattr(Fmi2Initial, v.initial),
-                       description=v.description, getter=self._getter(v.name),
-                       setter=self._setter(v.name) if v.causality in ("input", "parameter") else None, **extra)
-            self.register_variable(var, nested=False)
-
-    def to_xml(self, model_options=dict()):
-        return fmi.decorate_model_description(super().to_xml(model_options), self.model.variables)
-
-    # ------------------------------------------------------------------ value access
-    def _getter(self, name):
-        return lambda: self.model.values[name]
-
-    def _setter(self, name):
-        def set_value(value):
-            self.model.values[name] = value
-        return set_value
-
-    # ------------------------------------------------------------------ FMI calls
-    def exit_initialization_mode(self):
-        return self._guard(lambda: self._report(fmi.initialise(self.model)))
-
-    def do_step(self, current_time, step_size):
-        return self._guard(lambda: self._report(fmi.step(self.model)))
-
-    def reset(self):
-        self._guard(lambda: fmi.reset(self.model))
-
-    def terminate(self):
-        pass
-
-    def _report(self, outcome):
-        """Log the outcome's messages; return False (discard) when it says so."""
-        for level, text in outcome.messages:
-            status = {"warning": Fmi2Status.warning, "error": Fmi2Status.error}.get(level, Fmi2Status.ok)
-            self.log(text, status=status)
-        return outcome.ok
-
-    def _guard(self, call):
-        try:
-            result = call()
-            return True if result is None else bool(result)
-        except Exception as exc:  # never let an exception reach the FMI layer (fmi2Fatal)
-            self.log(f"MembraneWing: internal error {type(exc).__name__}: {exc}; "
-                     + " | ".join(traceback.format_exc().splitlines()[-3:]), status=Fmi2Status.error)
-            return False
-
-    # ------------------------------------------------------------------ FMU state
-    def _get_fmu_state(self):
-        state = super()._get_fmu_state()
-        state["__solver__"] = fmi.save_state(self.model)
-        return state
-
-    def _set_fmu_state(self, state):
-        state = dict(state)
-        solver = state.pop("__solver__", None)
-        super()._set_fmu_state(state)
-        if solver is not None:
-            fmi.restore_state(self.model, solver)
-
-    @staticmethod
-    def _fmu_state_to_bytes(state):
-        return json.dumps(state, allow_nan=True).encode("utf-8")
-
-    @staticmethod
-    def _fmu_state_from_bytes(state):
-        return json.loads(state.decode("utf-8"))
+def hexa(text: str) -> str:
+    return text.encode("utf-8").hex() or "-"
 
 
-class UnitReal(Real):
-    """pythonfmu's Real with the unit, min and max attributes of FMI 2.0."""
+def unhex(token: str) -> str:
+    return "" if token == "-" else bytes.fromhex(token).decode("utf-8")
 
-    def __init__(self, name, start=None, unit=None, min=None, max=None, **kwargs):
-        super().__init__(name, start=start, **kwargs)
-        self._extra = {"unit": unit, "min": min, "max": max}
 
-    def to_xml(self):
-        node = super().to_xml()
-        real = node.find("Real")
-        for key, value in self._extra.items():
-            if value is not None:
-                real.set(key, value if isinstance(value, str) else f"{value:.16g}")
-        return node
+def number(value) -> str:
+    return "-" if value is None else repr(float(value))
 
-    def __repr__(self):
-        return f"UnitReal({self.name})"
 
+class Worker:
+    def __init__(self, reader, writer, resources: str):
+        from membrane_core import fmi
+
+        self.fmi = fmi
+        self.reader, self.writer = reader, writer
+        self.model = fmi.load_model(resources)
+        self.variables = self.model.variables
+
+    # ------------------------------------------------------------------ encoding
+    def encode(self, v, value) -> str:
+        if v.type == "String":
+            return hexa(str(value))
+        if v.type == "Boolean":
+            return "1" if value else "0"
+        if v.type == "Integer":
+            return str(int(value))
+        return repr(float(value))
+
+    def decode(self, v, token: str):
+        if v.type == "String":
+            return unhex(token)
+        if v.type == "Boolean":
+            return token != "0"
+        if v.type == "Integer":
+            return int(token)
+        return float(token)
+
+    def send(self, line: str) -> None:
+        self.writer.write(line.encode("ascii") + b"\n")
+        self.writer.flush()
+
+    def announce(self) -> None:
+        kinds = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+        for v in self.variables:
+            self.send(f"var {kinds[v.type]} {v.causality[0]} {v.variability[0]} {number(v.min)} {number(v.max)} "
+                      f"{hexa(v.name)} {self.encode(v, v.start)}")
+        self.send("ready")
+
+    def take_values(self, tokens: list[str]) -> None:
+        if len(tokens) != len(self.variables):
+            raise ValueError(f"{len(tokens)} values for {len(self.variables)} variables")
+        for v, token in zip(self.variables, tokens):
+            if v.causality != "output":
+                self.model.values[v.name] = self.decode(v, token)
+
+    def values_line(self) -> str:
+        return " ".join(self.encode(v, self.model.values[v.name]) for v in self.variables)
+
+    # ------------------------------------------------------------------ requests
+    def handle(self, words: list[str]) -> str:
+        """Answer one request; returns the `end` line (log lines are sent on the way)."""
+        verb, args = words[0], words[1:]
+        if verb in ("init", "step"):
+            self.take_values(args if verb == "init" else args[2:])
+            outcome = (self.fmi.initialise if verb == "init" else self.fmi.step)(self.model)
+            for level, text in outcome.messages:
+                self.send(f"log {level} {hexa(text)}")
+            return f"end {outcome.status} {self.values_line()}"
+        if verb == "reset":
+            self.fmi.reset(self.model)
+            return f"end ok {self.values_line()}"
+        if verb == "getstate":
+            return "end ok " + hexa(json.dumps(self.fmi.save_state(self.model), allow_nan=False))
+        if verb == "setstate":
+            try:
+                state = json.loads(unhex(args[0]))
+                self.fmi.restore_state(self.model, state)
+            except (ValueError, IndexError) as exc:
+                self.send(f"log error {hexa(f'the FMU state does not fit this FMU: {exc}; state unchanged')}")
+                return "end error"
+            return f"end ok {self.values_line()}"
+        self.send(f"log error {hexa(f'unknown request {verb!r}')}")
+        return "end error"
+
+    def serve(self) -> None:
+        for raw in iter(self.reader.readline, b""):
+            words = raw.decode("ascii").split()
+            if not words:
+                continue
+            if words[0] == "quit":
+                break
+            try:
+                reply = self.handle(words)
+            except Exception as exc:  # the layer turns it into an FMI status; the worker goes on
+                detail = " | ".join(traceback.format_exc().splitlines()[-3:])
+                self.send(f"log error {hexa(f'internal error {type(exc).__name__}: {exc} ({detail})')}")
+                reply = "end error"
+            self.send(reply)
+
+
+def main() -> int:
+    resources = sys.argv[1] if len(sys.argv) > 1 else HERE
+    # the protocol has file descriptor 3 to itself: anything printed goes to stderr
+    reader, writer = os.fdopen(3, "rb"), os.fdopen(os.dup(3), "wb")
+    os.dup2(2, 1)
+    sys.path.insert(0, resources)   # the membrane_core bundled with the FMU, before any installed copy
+    try:
+        worker = Worker(reader, writer, resources)
+    except Exception as exc:
+        writer.write(b"fail " + hexa(f"the solver could not start: {type(exc).__name__}: {exc}").encode() + b"\n")
+        writer.flush()
+        return 1
+    worker.announce()
+    worker.serve()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Mapping
 
@@ -61,20 +62,52 @@ def default_inputs(case: Case) -> Inputs:
     return Inputs(AWS=f.speed, AWA=f.alpha_deg, displacements=disp)
 
 
+# accepted input ranges (the FMU declares the same min/max in modelDescription.xml)
+AWA_RANGE = (-180.0, 180.0)    # deg
+HEEL_RANGE = (-89.0, 89.0)     # deg: at 90 deg the rig lies in the water plane
+
+
 def check_inputs(inputs: Inputs) -> str | None:
-    """A one-line reason when the inputs cannot be solved, else None."""
+    """A one-line reason, naming the input, when the inputs cannot be solved, else None."""
     for name, value in (("AWS", inputs.AWS), ("AWA", inputs.AWA), ("heel", inputs.heel)):
         if not math.isfinite(value):
             return f"input {name} = {value} is not a finite number"
-    if inputs.AWS <= 0:
-        return f"input AWS = {inputs.AWS} m/s must be positive"
-    if abs(inputs.heel) >= 90:
-        return f"input heel = {inputs.heel} deg must lie within (-90, 90)"
+    if inputs.AWS < 0:
+        return f"input AWS = {inputs.AWS:g} m/s must not be negative"
+    if inputs.AWS == 0:
+        return "input AWS = 0 m/s: without wind nothing holds the sail's shape (no equilibrium)"
+    if not AWA_RANGE[0] <= inputs.AWA <= AWA_RANGE[1]:
+        return f"input AWA = {inputs.AWA:g} deg must lie within [{AWA_RANGE[0]:g}, {AWA_RANGE[1]:g}]"
+    if not HEEL_RANGE[0] <= inputs.heel <= HEEL_RANGE[1]:
+        return f"input heel = {inputs.heel:g} deg must lie within [{HEEL_RANGE[0]:g}, {HEEL_RANGE[1]:g}]"
     for group, d in inputs.displacements.items():
         for axis, v in zip("xyz", d):
             if not math.isfinite(v):
                 return f"input {group}.d{axis} = {v} is not a finite number"
     return None
+
+
+def is_port_tack(base: Case, inputs: Inputs) -> bool:
+    """Boat frame, wind over port (AWA < 0)."""
+    return base.frame == "boat" and inputs.AWA < 0
+
+
+def mirrored(inputs: Inputs) -> Inputs:
+    """The inputs mirrored about the boat's centreplane (y -> -y): AWA and heel change sign
+    and so do the restraint displacements along y. A port-tack case is solved as the
+    starboard-tack mirror image of itself: the rig set on the other side."""
+    return Inputs(AWS=inputs.AWS, AWA=-inputs.AWA, heel=-inputs.heel,
+                  displacements={g: (d[0], -d[1], d[2]) for g, d in inputs.displacements.items()})
+
+
+def mirrored_outputs(values: Mapping[str, float]) -> dict[str, float]:
+    """Outputs mirrored about the centreplane y = 0: force components along y change sign
+    (Fy, side, every restraint group's G.Fy), and so do the moments about x and z (a moment
+    is a pseudo-vector: under y -> -y, Mx = y Fz - z Fy and Mz = x Fy - y Fx change sign,
+    My does not); heel_moment = -Mx follows Mx. Lift, drag, drive, ce_height, tensions and
+    stresses are unchanged."""
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"}
+    return {k: (-v if (k in flips or k.endswith(".Fy")) else v) for k, v in values.items()}
 
 
 def case_for(base: Case, inputs: Inputs, *, Ed: float | None = None, rho: float | None = None) -> Case:
@@ -104,14 +137,48 @@ def tearing(base: Case, result: Result, limit: float = 0.2) -> str | None:
     return None
 
 
+class StepBudgetExceeded(Exception):
+    """A step used up its Newton-iteration or wall-time budget."""
+
+
 def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndarray | None, *,
-                Ed: float | None = None, rho: float | None = None, max_substeps: int = 8) -> Result:
+                Ed: float | None = None, rho: float | None = None, max_substeps: int = 8,
+                max_iterations: int | None = None, deadline: float | None = None) -> Result:
     """The quasi-static equilibrium for `inputs`, warm-started from shape x0 (reached for
     `previous`). When the direct warm solve fails, the inputs are interpolated from
-    `previous` in 2, 4, ... sub-steps. Returns the last result (check .converged)."""
-    result = solve(case_for(base, inputs, Ed=Ed, rho=rho), x0=x0)
+    `previous` in 2, 4, ... sub-steps. Returns the last result (check .converged).
+
+    Budget: `max_iterations` caps the Newton iterations of each solve at what is left of
+    the step's total, and no further solve starts once the total reaches it or the clock
+    (time.monotonic()) passes `deadline`: the first result is returned then, not converged,
+    with the reason naming the budget and `iterations` the step's total."""
+    spent = 0
+
+    def run(step_inputs: Inputs, x):
+        nonlocal spent
+        if deadline is not None and time.monotonic() > deadline:
+            raise StepBudgetExceeded("the step's wall-time budget is used up")
+        case = case_for(base, step_inputs, Ed=Ed, rho=rho)
+        if max_iterations is not None:
+            left = max_iterations - spent
+            if left <= 0:
+                raise StepBudgetExceeded(f"the step's budget of {max_iterations} Newton iterations is used up")
+            case = replace(case, solver=replace(case.solver, max_iterations=min(case.solver.max_iterations, left)))
+        res = solve(case, x0=x)
+        spent += res.iterations
+        return res
+
+    result = run(inputs, x0)
     if result.converged or previous is None or x0 is None:
         return result
+    try:
+        return _continuation(inputs, previous, x0, result, run, max_substeps)
+    except StepBudgetExceeded as exc:
+        return replace(result, status="not_converged", iterations=spent, reason=str(exc))
+
+
+def _continuation(inputs, previous, x0, result, run, max_substeps):
+    """Interpolate the inputs from `previous` in 2, 4, ... sub-steps (run(inputs, x) solves one)."""
     n = 2
     while n <= max_substeps:
         x, ok = x0, True
@@ -123,7 +190,7 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
                          displacements={g: tuple(np.add(previous.displacements.get(g, (0, 0, 0)),
                                                         t * np.subtract(d, previous.displacements.get(g, (0, 0, 0)))))
                                         for g, d in inputs.displacements.items()})
-            result = solve(case_for(base, mid, Ed=Ed, rho=rho), x0=x)
+            result = run(mid, x)
             if not result.converged:
                 ok = False
                 break

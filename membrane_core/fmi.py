@@ -1,33 +1,39 @@
-"""The FMU session behind fmu_src/MembraneWing.py: its variable table (the FMI contract),
-the state of one instance, and what each FMI call does. Independent of pythonfmu, so
-it is tested directly as well as through the built FMU.
+"""The FMU session behind the solver worker (fmu_src/MembraneWing.py): its variable table
+(the FMI contract), the state of one instance and what initialisation, a step, reset and
+the FMU state do. The native FMI layer (native/) owns the calling sequence and the FMI
+statuses of master mistakes; this module decides the outcome of a solve: ok, warning
+(a kept step that did not reach equilibrium), discard (strict) or error (initialisation).
 
 Names, units and signs of every variable are documented in README.md ("MembraneWing.fmu").
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import signal
+import threading
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
-from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
 
 from . import cosim
-from .analysis import solve
 from .case import Case, CaseError, build_mesh, load_case
 from .mesh import MeshError
 from .structure import StructureError
 
 CASE_FILE = "case.toml"
+DEFAULT_MAX_ITERATIONS = 300   # a warm step takes 3-10; steps that failed took 737-1854
+DEFAULT_MAX_STEP_TIME = 15.0   # s; a warm mainsail step takes about 0.3 s
 
 # unit name -> SI base-unit exponents (kg, m, s) and factor to SI
 UNITS = {
     "m": ({"m": 1}, 1.0), "m/s": ({"m": 1, "s": -1}, 1.0), "N": ({"kg": 1, "m": 1, "s": -2}, 1.0),
     "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0), "N/m": ({"kg": 1, "s": -2}, 1.0),
     "kg/m3": ({"kg": 1, "m": -3}, 1.0), "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0),
-    "deg": ({"rad": 1}, math.pi / 180.0), "1": ({}, 1.0),
+    "deg": ({"rad": 1}, math.pi / 180.0), "s": ({"s": 1}, 1.0), "1": ({}, 1.0),
 }
 
 
@@ -48,7 +54,8 @@ class Variable:
 @dataclass
 class FmuModel:
     """Mutable state of one FMU instance: the case, current variable values, the last
-    converged shape and the inputs it was reached for."""
+    converged shape and the inputs it was reached for (both in the solved frame: a
+    port-tack step is solved as its starboard mirror image)."""
 
     base: Case
     variables: list[Variable]
@@ -61,8 +68,14 @@ class FmuModel:
 
 @dataclass(frozen=True)
 class Outcome:
-    ok: bool
+    """What a solve came to: status ok | warning | discard | error, and (level, text) messages."""
+
+    status: str
     messages: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("ok", "warning")
 
 
 def variables_for(case: Case) -> list[Variable]:
@@ -77,15 +90,22 @@ def variables_for(case: Case) -> list[Variable]:
                  "discard a step whose equilibrium does not converge (else keep the last outputs and go on)", False),
         Variable("results_dir", "String", "parameter", "fixed",
                  "folder for one VTU file per communication point (empty: none)", ""),
+        Variable("max_iterations", "Integer", "parameter", "fixed",
+                 "Newton iterations one step may spend (summed over its solves); then the step stops",
+                 DEFAULT_MAX_ITERATIONS, min=1),
+        Variable("max_step_time", "Real", "parameter", "fixed",
+                 "wall time one step may take (0: no limit); then the step stops", DEFAULT_MAX_STEP_TIME, "s",
+                 min=0.0),
         Variable("AWS", "Real", "input", "continuous",
                  "apparent wind speed at the reference height" if boat else "onset flow speed", inputs.AWS, "m/s",
                  min=0.0),
         Variable("AWA", "Real", "input", "continuous",
                  "apparent wind angle from the bow, positive with wind over starboard" if boat
-                 else "angle of attack (onset turned towards +z)", inputs.AWA, "deg", min=-180.0, max=180.0),
+                 else "angle of attack (onset turned towards +z)", inputs.AWA, "deg",
+                 min=cosim.AWA_RANGE[0], max=cosim.AWA_RANGE[1]),
         Variable("heel", "Real", "input", "continuous",
                  "heel angle, positive to port (rotates the rig about x)" if boat else "unused in the wing frame",
-                 inputs.heel, "deg", min=-89.0, max=89.0),
+                 inputs.heel, "deg", min=cosim.HEEL_RANGE[0], max=cosim.HEEL_RANGE[1]),
     ]
     for g, d in inputs.displacements.items():
         for axis, v in zip("xyz", d):
@@ -116,6 +136,9 @@ def variables_for(case: Case) -> list[Variable]:
         out.append(Variable(name, "Real", "output", "continuous", desc, math.nan, unit, initial="calculated"))
     out.append(Variable("converged", "Boolean", "output", "discrete",
                         "the last communication point reached equilibrium", False, initial="calculated"))
+    out.append(Variable("stable", "Boolean", "output", "discrete",
+                        "the last converged equilibrium is stable (true where the solver does not tell)", True,
+                        initial="calculated"))
     out.append(Variable("iterations", "Integer", "output", "discrete",
                         "Newton iterations of the last communication point", 0, initial="calculated"))
     return out
@@ -149,44 +172,113 @@ def current_inputs(model: FmuModel) -> cosim.Inputs:
                                        for g in groups})
 
 
-def _solve(model: FmuModel, inputs: cosim.Inputs):
-    ed, rho = float(model.values["Ed"]), float(model.values["rho"])
-    if not (math.isfinite(ed) and ed > 0):
-        return None, f"parameter Ed = {ed} N/m must be a positive number"
-    if not (math.isfinite(rho) and rho > 0):
-        return None, f"parameter rho = {rho} kg/m3 must be a positive number"
+def _check_parameters(model: FmuModel) -> str | None:
+    v = model.values
+    for name, unit in (("Ed", "N/m"), ("rho", "kg/m3")):
+        value = float(v[name])
+        if not (math.isfinite(value) and value > 0):
+            return f"parameter {name} = {value} {unit} must be a positive number"
+    if int(v["max_iterations"]) < 1:
+        return f"parameter max_iterations = {v['max_iterations']} must be at least 1"
+    limit = float(v["max_step_time"])
+    if not (math.isfinite(limit) and limit >= 0):
+        return f"parameter max_step_time = {limit} s must be a number >= 0 (0: no limit)"
+    return None
+
+
+def _results_dir_problem(model: FmuModel) -> str | None:
+    folder = str(model.values.get("results_dir") or "")
+    if not folder:
+        return None
     try:
-        result = cosim.equilibrium(model.base, inputs, model.last_inputs, model.x, Ed=ed, rho=rho)
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        probe = Path(folder) / ".membrane_wing_write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        return f"parameter results_dir = {folder!r} cannot be written ({exc.strerror or exc}): give a writable folder"
+    return None
+
+
+def _solve(model: FmuModel, inputs: cosim.Inputs, budgeted: bool):
+    """(result, None) or (None, reason). A budgeted step stops between solves at the budget
+    (cosim.equilibrium) and, in the main thread, inside a solve by an alarm signal."""
+    v = model.values
+    limit = float(v["max_step_time"]) if budgeted else 0.0
+    try:
+        with _alarm(limit):
+            return cosim.equilibrium(model.base, inputs, model.last_inputs, model.x, Ed=float(v["Ed"]),
+                                     rho=float(v["rho"]),
+                                     max_iterations=int(v["max_iterations"]) if budgeted else None,
+                                     deadline=time.monotonic() + limit if limit > 0 else None), None
+    except cosim.StepBudgetExceeded:
+        return None, f"the step took longer than max_step_time = {limit:g} s"
     except (CaseError, MeshError, StructureError) as exc:
         return None, str(exc)
-    return result, None
+
+
+@contextmanager
+def _alarm(seconds: float):
+    """Raise cosim.StepBudgetExceeded after `seconds` of wall time (0: never). Signals reach
+    only the main thread; elsewhere the limit is checked between solves only."""
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum, frame):
+        raise cosim.StepBudgetExceeded("wall time")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def _advance(model: FmuModel, cold: bool) -> Outcome:
+    """Initialisation (cold) or one step. Nothing changes unless the outcome is ok or warning."""
     inputs = current_inputs(model)
-    problem = cosim.check_inputs(inputs)
+    problem = cosim.check_inputs(inputs) or _check_parameters(model) or (_results_dir_problem(model) if cold else None)
     if problem:
-        return Outcome(False, (("error", f"{problem}; step discarded"),))
-    result, problem = _solve(model, inputs)
+        return _not_solved(model, problem, cold, iterations=0)
+    port = cosim.is_port_tack(model.base, inputs)
+    solved_inputs = cosim.mirrored(inputs) if port else inputs
+    result, problem = _solve(model, solved_inputs, budgeted=not cold)
     if problem:
-        return Outcome(False, (("error", f"{problem}; step discarded"),))
-    if result.converged:
-        torn = cosim.tearing(model.base, result)
-        if torn:
-            return Outcome(False, (("error", f"inputs {_describe(inputs)}: {torn}; step discarded"),))
-        model.x, model.last_inputs = result.nodes, inputs
-        model.values.update(cosim.outputs(model.base, result))
-        model.values["converged"] = True
-        model.values["iterations"] = int(result.iterations)
-        model.step_index += 1
-        _write_vtu(model, result)
-        return Outcome(True)
-    text = f"no equilibrium for inputs {_describe(inputs)}: {result.reason}"
+        return _not_solved(model, f"inputs {_describe(inputs)}: {problem}", cold, iterations=0)
+    if not result.converged:
+        return _not_solved(model, f"no equilibrium for inputs {_describe(inputs)}: {result.reason}", cold,
+                           iterations=int(result.iterations))
+    torn = cosim.tearing(model.base, result)
+    if torn:
+        return _not_solved(model, f"inputs {_describe(inputs)}: {torn}", cold, iterations=int(result.iterations))
+    values = cosim.outputs(model.base, result)
+    if port:
+        values = cosim.mirrored_outputs(values)
+    problem = _write_vtu(model, mirror_result(result) if port else result, model.step_index + 1)
+    if problem:
+        return _not_solved(model, problem, cold, iterations=int(result.iterations))
+    model.x, model.last_inputs = result.nodes, solved_inputs
+    model.values.update(values)
+    stable = getattr(result, "stable", None)
+    model.values.update(converged=True, iterations=int(result.iterations),
+                        stable=True if stable is None else bool(stable))
+    model.step_index += 1
+    return Outcome("ok")
+
+
+def _not_solved(model: FmuModel, text: str, cold: bool, iterations: int) -> Outcome:
+    """Initialisation: error. A step: discard with strict = true (nothing changes), else a
+    warning with the last converged outputs kept and converged = false."""
+    if cold:
+        return Outcome("error", (("error", f"{text}; initialisation failed"),))
     if model.values["strict"]:
-        return Outcome(False, (("error", f"{text}; step discarded (strict)"),))
-    model.values["converged"] = False
-    model.values["iterations"] = int(result.iterations)
-    return Outcome(True, (("warning", f"{text}; outputs keep the last converged values"),))
+        return Outcome("discard", (("error", f"{text}; step discarded (strict = true): outputs and state "
+                                             "unchanged"),))
+    model.values.update(converged=False, iterations=iterations)
+    return Outcome("warning", (("warning", f"{text}; outputs keep the last converged values (converged = false)"),))
 
 
 def _describe(inputs: cosim.Inputs) -> str:
@@ -194,13 +286,24 @@ def _describe(inputs: cosim.Inputs) -> str:
     return f"AWS {inputs.AWS:g} m/s, AWA {inputs.AWA:g} deg, heel {inputs.heel:g} deg{d}"
 
 
-def _write_vtu(model: FmuModel, result) -> None:
+def mirror_result(result):
+    """The result's shape mirrored about the centreplane (y -> -y), for the VTU file."""
+    flip = np.array([1.0, -1.0, 1.0])
+    return replace(result, nodes=result.nodes * flip, mesh=replace(result.mesh, nodes=result.mesh.nodes * flip))
+
+
+def _write_vtu(model: FmuModel, result, index: int) -> str | None:
     folder = str(model.values.get("results_dir") or "")
     if not folder:
-        return
+        return None
     from .export import write_result_vtu
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    write_result_vtu(Path(folder) / f"MembraneWing_{model.step_index:05d}.vtu", result)
+    path = Path(folder) / f"MembraneWing_{index:05d}.vtu"
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        write_result_vtu(path, result)
+    except OSError as exc:
+        return f"parameter results_dir: cannot write {path} ({exc.strerror or exc}): give a writable folder"
+    return None
 
 
 def initialise(model: FmuModel) -> Outcome:
@@ -226,32 +329,22 @@ def save_state(model: FmuModel) -> dict:
 
 
 def restore_state(model: FmuModel, state: dict) -> None:
-    model.x = None if state["x"] is None else np.asarray(state["x"], float)
-    li = state["last_inputs"]
-    model.last_inputs = None if li is None else cosim.Inputs(
-        AWS=li["AWS"], AWA=li["AWA"], heel=li["heel"], displacements={k: tuple(v) for k, v in li["displacements"].items()})
-    model.step_index = int(state["step_index"])
-    model.values.update({k: (math.nan if v is None else v) for k, v in state["values"].items()})
-
-
-def decorate_model_description(root: Element, variables: list[Variable]) -> Element:
-    """Add what pythonfmu does not write: UnitDefinitions (after CoSimulation, as the FMI
-    2.0 schema orders them) and ModelStructure/InitialUnknowns (every output)."""
-    used = sorted({v.unit for v in variables if v.unit})
-    unit_defs = Element("UnitDefinitions")
-    for name in used:
-        exps, factor = UNITS[name]
-        u = SubElement(unit_defs, "Unit", {"name": name})
-        base = {k: str(e) for k, e in exps.items()}
-        if factor != 1.0:
-            base["factor"] = f"{factor:.16g}"
-        SubElement(u, "BaseUnit", base)
-    children = list(root)
-    position = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
-    root.insert(position, unit_defs)
-    structure = root.find("ModelStructure")
-    initial = SubElement(structure, "InitialUnknowns")
-    for i, v in enumerate(variables):
-        if v.causality == "output":
-            SubElement(initial, "Unknown", {"index": str(i + 1)})
-    return root
+    """Restore a save_state() dictionary; ValueError (nothing changed) when it does not fit this FMU."""
+    try:
+        x = None if state["x"] is None else np.asarray(state["x"], float)
+        n = build_mesh(model.base).n_nodes
+        if x is not None and (x.shape != (n, 3) or not np.all(np.isfinite(x))):
+            raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
+        li = state["last_inputs"]
+        last = None if li is None else cosim.Inputs(
+            AWS=float(li["AWS"]), AWA=float(li["AWA"]), heel=float(li["heel"]),
+            displacements={k: tuple(float(c) for c in v) for k, v in li["displacements"].items()})
+        values = {k: (math.nan if v is None else v) for k, v in state["values"].items()}
+        unknown = set(values) - set(model.values)
+        if unknown:
+            raise ValueError(f"unknown variables {sorted(unknown)}")
+        step_index = int(state["step_index"])
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"the state lacks or mistypes {exc}") from None
+    model.x, model.last_inputs, model.step_index = x, last, step_index
+    model.values.update(values)

@@ -1,22 +1,43 @@
-"""Build and validate MembraneWing.fmu (FMI 2.0 co-simulation) with pythonfmu.
+"""Build and validate MembraneWing.fmu (FMI 2.0 co-simulation, linux64).
 
-The FMU carries the slave (fmu_src/MembraneWing.py), a copy of membrane_core and the
-case file in its resources. It needs, in the Python that loads it, numpy, scipy, numba
-and meshio (the core dependencies). fmpy.validate_fmu must find no problem, else the
-build fails and the FMU is removed.
+The FMU holds:
+  binaries/linux64/MembraneWing.so  the native FMI layer (native/fmi2_membrane_wing.c),
+                                    compiled here with the system C compiler; it runs the
+                                    solver in a worker process per instance;
+  resources/MembraneWing.py         that worker (fmu_src/MembraneWing.py), with a copy of
+                                    membrane_core and the case file (case.toml) beside it;
+  modelDescription.xml              written here from membrane_core.fmi.variables_for.
+
+The worker runs in the Python that builds the FMU (its path is compiled into the layer;
+MEMBRANE_WING_PYTHON overrides it), which needs numpy, scipy, numba and meshio. The host
+needs no Python at all. fmpy.validate_fmu must find no problem, else the build fails and
+the FMU is removed.
 """
 from __future__ import annotations
 
 import argparse
+import datetime
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
+import uuid
+import zipfile
 from importlib import resources
 from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
+from . import __version__
 from .case import CaseError, load_case
 
-SLAVE = Path(__file__).resolve().parents[1] / "fmu_src" / "MembraneWing.py"
+ROOT = Path(__file__).resolve().parents[1]
+WORKER = ROOT / "fmu_src" / "MembraneWing.py"
+NATIVE = ROOT / "native" / "fmi2_membrane_wing.c"
+MODEL = "MembraneWing"
+DESCRIPTION = ("Quasi-static aeroelastic membrane wing (triangular vortex lattice + nonlinear membrane FE, "
+               "Jackson & Christie 1987): each communication point is the equilibrium for the current inputs")
+LOG_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll")
 
 
 class BuildError(RuntimeError):
@@ -31,40 +52,127 @@ def _case_text(case: str) -> tuple[str, Path | None]:
     return (resources.files("membrane_core.cases") / f"{case}.toml").read_text(), None
 
 
+def _number(x: float) -> str:
+    return f"{x:.16g}"
+
+
+def model_description(variables, guid: str) -> bytes:
+    """modelDescription.xml (FMI 2.0) for the variable table; value reference = index."""
+    from .fmi import UNITS
+
+    root = Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": MODEL, "guid": guid, "description": DESCRIPTION,
+        "author": "membrane-wing developers", "version": __version__, "license": "MIT",
+        "generationTool": f"membrane-wing {__version__} (membrane_core.fmu_build)",
+        "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    SubElement(root, "CoSimulation", {
+        "modelIdentifier": MODEL, "needsExecutionTool": "false", "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    units = SubElement(root, "UnitDefinitions")
+    for name in sorted({v.unit for v in variables if v.unit}):
+        exps, factor = UNITS[name]
+        base = {k: str(e) for k, e in exps.items()}
+        if factor != 1.0:
+            base["factor"] = _number(factor)
+        SubElement(SubElement(units, "Unit", {"name": name}), "BaseUnit", base)
+    cats = SubElement(root, "LogCategories")
+    for name in LOG_CATEGORIES:
+        SubElement(cats, "Category", {"name": name})
+    SubElement(root, "DefaultExperiment", {"startTime": "0", "stopTime": "10", "stepSize": "1"})
+    mv = SubElement(root, "ModelVariables")
+    for ref, v in enumerate(variables):
+        attrs = {"name": v.name, "valueReference": str(ref), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial:
+            attrs["initial"] = v.initial
+        node = SubElement(mv, "ScalarVariable", attrs)
+        typed = {}
+        if v.causality != "output":
+            typed["start"] = (("true" if v.start else "false") if v.type == "Boolean" else
+                              str(int(v.start)) if v.type == "Integer" else
+                              _number(v.start) if v.type == "Real" else str(v.start))
+        if v.unit:
+            typed["unit"] = v.unit
+        for key in ("min", "max"):
+            value = getattr(v, key)
+            if value is not None and v.type in ("Real", "Integer"):
+                typed[key] = _number(value) if v.type == "Real" else str(int(value))
+        SubElement(node, v.type, typed)
+    structure = SubElement(root, "ModelStructure")
+    outputs, initial = SubElement(structure, "Outputs"), SubElement(structure, "InitialUnknowns")
+    for ref, v in enumerate(variables):
+        if v.causality == "output":
+            SubElement(outputs, "Unknown", {"index": str(ref + 1)})
+            SubElement(initial, "Unknown", {"index": str(ref + 1)})
+    indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def compile_layer(guid: str, python: str, output: Path) -> None:
+    """Compile native/fmi2_membrane_wing.c into `output` with the system C compiler."""
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not cc:
+        raise BuildError("building the FMU needs a C compiler (gcc or cc on PATH, or CC=...): apt-get install gcc")
+    with tempfile.TemporaryDirectory(prefix="membrane_wing_cc_") as tmp:
+        (Path(tmp) / "membrane_wing_config.h").write_text(
+            "/* written by membrane_core/fmu_build.py */\n"
+            f"#define MW_GUID {_c_string(guid)}\n#define MW_PYTHON {_c_string(python)}\n")
+        cmd = [cc, "-std=c11", "-D_GNU_SOURCE", "-O2", "-g", "-Wall", "-Wextra", "-fPIC", "-shared",
+               "-fvisibility=hidden", "-I", tmp, "-o", str(output), str(NATIVE), "-ldl"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling {NATIVE.name} failed ({' '.join(cmd[:1])}): {proc.stderr.strip()[-2000:]}")
+
+
 def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") -> Path:
     """Build the FMU for a case (file or built-in name) and validate it. Returns its path."""
     try:
-        from pythonfmu import FmuBuilder
         from fmpy.validation import validate_fmu
     except ImportError as exc:
-        raise BuildError(f"building the FMU needs pythonfmu and fmpy: pip install -e '.[fmu]' ({exc})") from None
-    if not SLAVE.is_file():
-        raise BuildError(f"the FMU slave {SLAVE} is missing: build from a checkout of the repository")
+        raise BuildError(f"validating the FMU needs fmpy: pip install -e '.[fmu]' ({exc})") from None
+    for src in (WORKER, NATIVE):
+        if not src.is_file():
+            raise BuildError(f"{src} is missing: build the FMU from a checkout of the repository")
+    from .fmi import variables_for
+
     text, base_dir = _case_text(case)
+    data = load_case(case)
     output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
+    guid = "{" + str(uuid.uuid4()) + "}"
     with tempfile.TemporaryDirectory(prefix="membrane_wing_fmu_") as tmp:
         stage = Path(tmp)
-        shutil.copy2(SLAVE, stage / SLAVE.name)
-        package = Path(__file__).resolve().parent
-        shutil.copytree(package, stage / "membrane_core", ignore=shutil.ignore_patterns("__pycache__", "*.nb?"))
-        (stage / "case.toml").write_text(text)
-        extra = []
-        data = load_case(case)
+        res = stage / "resources"
+        (stage / "binaries" / "linux64").mkdir(parents=True)
+        res.mkdir()
+        shutil.copy2(WORKER, res / WORKER.name)
+        shutil.copytree(Path(__file__).resolve().parent, res / "membrane_core",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.nb?"))
         if data.mesh.file is not None:
             src = data.mesh.file if data.mesh.file.is_absolute() else (base_dir or Path.cwd()) / data.mesh.file
-            shutil.copy2(src, stage / data.mesh.file.name)
-            (stage / "case.toml").write_text(text.replace(str(data.mesh.file), data.mesh.file.name))
-            extra.append(stage / data.mesh.file.name)
-        built = FmuBuilder.build_FMU(stage / SLAVE.name, dest=output,
-                                     project_files=[stage / "membrane_core", stage / "case.toml", *extra],
-                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-                                     canHandleVariableCommunicationStepSize=True)
-    problems = validate_fmu(str(built))
+            shutil.copy2(src, res / data.mesh.file.name)
+            text = text.replace(str(data.mesh.file), data.mesh.file.name)
+        (res / "case.toml").write_text(text)
+        (stage / "modelDescription.xml").write_bytes(model_description(variables_for(data), guid))
+        compile_layer(guid, sys.executable, stage / "binaries" / "linux64" / f"{MODEL}.so")
+        tmp_fmu = output.with_name(output.name + ".part")
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(stage.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(stage).as_posix())
+        tmp_fmu.replace(output)
+    problems = validate_fmu(str(output))
     if problems:
-        Path(built).unlink(missing_ok=True)
+        output.unlink(missing_ok=True)
         raise BuildError("fmpy.validate_fmu found problems: " + "; ".join(str(p) for p in problems))
-    return Path(built)
+    return output
 
 
 def main(argv: list[str] | None = None) -> int:
