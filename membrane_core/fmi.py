@@ -25,7 +25,7 @@ from .mesh import MeshError
 from .structure import StructureError
 
 CASE_FILE = "case.toml"
-DEFAULT_MAX_ITERATIONS = 300   # a warm step takes 3-10; steps that failed took 737-1854
+DEFAULT_MAX_ITERATIONS = 400   # a warm step takes 0-30; steps that failed took 737-1854
 DEFAULT_MAX_STEP_TIME = 15.0   # s; a warm mainsail step takes about 0.3 s
 
 # unit name -> SI base-unit exponents (kg, m, s) and factor to SI
@@ -91,7 +91,8 @@ def variables_for(case: Case) -> list[Variable]:
         Variable("results_dir", "String", "parameter", "fixed",
                  "folder for one VTU file per communication point (empty: none)", ""),
         Variable("max_iterations", "Integer", "parameter", "fixed",
-                 "Newton iterations one step may spend (summed over its solves); then the step stops",
+                 "Newton iterations one step may spend, summed over its solves: no solve starts beyond it and "
+                 "each is capped at what is left",
                  DEFAULT_MAX_ITERATIONS, min=1),
         Variable("max_step_time", "Real", "parameter", "fixed",
                  "wall time one step may take (0: no limit); then the step stops", DEFAULT_MAX_STEP_TIME, "s",

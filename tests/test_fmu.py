@@ -1,4 +1,6 @@
-"""MembraneWing.fmu built with pythonfmu and driven by fmpy for real (no mocked FMI layer)."""
+"""MembraneWing.fmu (native FMI layer + solver worker) built and driven by fmpy for real
+(no mocked FMI layer): the contract, the physics through the FMU, state, instances,
+statuses for failed steps, and the cross-check reference."""
 from __future__ import annotations
 
 import math
@@ -11,11 +13,11 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-pytest.importorskip("pythonfmu")
 
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,  # noqa: E402
+                       fmi2LastSuccessfulTime, fmi2Terminated)
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from membrane_core import cosim  # noqa: E402
@@ -39,7 +41,7 @@ def test_model_description_is_valid_and_complete(fmu_path):
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
     names = {v.name: v for v in md.modelVariables}
-    for name in ["Ed", "rho", "strict", "results_dir", "AWS", "AWA", "heel", "clew.dx", "clew.dy", "clew.dz",
+    for name in ["Ed", "rho", "strict", "results_dir", "max_iterations", "max_step_time", "stable", "AWS", "AWA", "heel", "clew.dx", "clew.dy", "clew.dz",
                  "head.dz", "lift", "drag", "Fx", "Fy", "Fz", "Mx", "My", "Mz", "CL", "CDi", "drive", "side",
                  "heel_moment", "ce_height", "tack.Fx", "clew.Fy", "luff.Fx", "head.Fz", "leech_line.tension",
                  "stress_max", "stress_min", "wrinkled_fraction", "converged", "iterations", "residual"]:
@@ -48,7 +50,10 @@ def test_model_description_is_valid_and_complete(fmu_path):
         assert v.description, v.name
         if v.type == "Real" and v.name not in ("CL", "CDi", "wrinkled_fraction", "residual"):
             assert v.unit, v.name
-    assert names["AWA"].unit == "deg" and names["AWS"].min == "0.0" or float(names["AWS"].min) == 0.0
+    assert names["AWA"].unit == "deg" and float(names["AWS"].min) == 0.0
+    # the declared ranges are the accepted ones (membrane_core.cosim checks the same)
+    assert (float(names["AWA"].min), float(names["AWA"].max)) == cosim.AWA_RANGE == (-180.0, 180.0)
+    assert (float(names["heel"].min), float(names["heel"].max)) == cosim.HEEL_RANGE == (-89.0, 89.0)
     units = {u.name: u for u in md.unitDefinitions}
     assert units["deg"].baseUnit.rad == 1 and math.isclose(units["deg"].baseUnit.factor, math.pi / 180)
     assert len(md.outputs) == len(md.initialUnknowns) == sum(v.causality == "output" for v in md.modelVariables)
@@ -70,21 +75,26 @@ class Logger:
         self.callbacks.freeMemory = defaultCallbacks.freeMemory
 
 
-def open_slave(path, tmp, name="wing", logger=None, start=None):
+def open_slave(path, tmp, name="wing", logger=None, start=None, logging_on=True, initialise=True):
     md = read_model_description(str(path))
     unzip = extract(str(path), unzipdir=str(tmp / f"unzip_{name}"))
     slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
                       instanceName=name)
-    slave.instantiate(callbacks=logger.callbacks if logger else None, loggingOn=True)
+    slave.instantiate(callbacks=logger.callbacks if logger else None, loggingOn=logging_on)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     for k, v in (start or {}).items():
         if isinstance(v, bool):
             slave.setBoolean([vr[k]], [v])
+        elif isinstance(v, int):
+            slave.setInteger([vr[k]], [v])
+        elif isinstance(v, str):
+            slave.setString([vr[k]], [v])
         else:
             slave.setReal([vr[k]], [v])
-    slave.exitInitializationMode()
+    if initialise:
+        slave.exitInitializationMode()
     return slave, vr, md
 
 
@@ -167,42 +177,186 @@ def test_two_instances_are_independent(fmu_path, tmp_path):
         s.freeInstance()
 
 
-@pytest.mark.parametrize("aws", [float("nan"), -2.0])
-def test_invalid_input_is_a_logged_error_and_a_discarded_step(fmu_path, tmp_path, aws):
+@pytest.mark.parametrize("name, value", [("AWS", float("nan")), ("AWS", -2.0), ("AWA", 360.0), ("AWA", 1e9),
+                                         ("AWA", -180.5), ("heel", 89.5)])
+def test_value_outside_the_declared_range_is_refused(fmu_path, tmp_path, name, value):
+    # FMI 2.0: a value outside [min, max] of modelDescription.xml is a master mistake:
+    # fmi2Error, the value is not taken, and the instance goes on
     path, _ = fmu_path
     log = Logger()
-    slave, vr, md = open_slave(path, tmp_path, logger=log)
+    slave, vr, md = open_slave(path, tmp_path, logger=log, logging_on=False)
     before = outputs(slave, vr, md)
-    slave.setReal([vr["AWS"]], [aws])
     with pytest.raises(FMICallException) as exc:
-        slave.doStep(0.0, 1.0)
-    assert exc.value.status == 2  # fmi2Discard
-    assert any(status == 3 and "AWS" in text and str(aws) in text for status, text in log.messages), log.messages
-    slave.setReal([vr["AWS"]], [8.0])            # the run goes on after a discarded step
+        slave.setReal([vr[name]], [value])
+    assert exc.value.status == 3  # fmi2Error
+    # the message reaches the logger although logging is off, and names the input
+    assert any(status == 3 and f"{name} = " in text for status, text in log.messages), log.messages
+    assert slave.getReal([vr[name]])[0] == {"AWS": 8.0, "AWA": 35.0, "heel": 0.0}[name]
     slave.doStep(0.0, 1.0)
-    assert outputs(slave, vr, md) == pytest.approx(before)
+    assert outputs(slave, vr, md) == pytest.approx(before, rel=1e-9)
+    slave.setReal([vr["AWA"]], [180.0 if name == "AWA" else 35.0])   # the edge of the range is accepted
     slave.terminate()
     slave.freeInstance()
 
 
-def test_non_converging_input_keeps_the_run_alive(tmp_path):
+def test_non_converging_input_keeps_the_run_alive(fmu_path, tmp_path):
     case = tmp_path / "stubborn.toml"
     case.write_text(SMALL.replace("max_iterations = 80", "max_iterations = 1"))
     path = build(str(case), tmp_path / "Stubborn.fmu")
     log = Logger()
-    slave, vr, md = open_slave(path, tmp_path, logger=log)
-    slave.setReal([vr["AWA"]], [40.0])
-    slave.doStep(0.0, 1.0)                         # succeeds: outputs kept, converged = false
+    # a non-converged first equilibrium is a failed initialisation (fmi2Error), strict or not
+    for strict in (False, True):
+        slave, vr, md = open_slave(path, tmp_path, f"init{strict}", logger=log, start={"strict": strict},
+                                   initialise=False)
+        with pytest.raises(FMICallException) as exc:
+            slave.exitInitializationMode()
+        assert exc.value.status == 3
+        assert any("no equilibrium" in text and "initialisation failed" in text for _, text in log.messages)
+        slave.freeInstance()
+    # a step that does not converge: warning, outputs kept, converged = false
+    slave, vr, md = open_slave(fmu_path[0], tmp_path, "warn", logger=log, start={"max_iterations": 1})
+    before = outputs(slave, vr, md)
+    slave.setReal([vr["AWA"]], [60.0])
+    slave.doStep(0.0, 1.0)                         # fmi2Warning: fmpy does not raise
     assert not slave.getBoolean([vr["converged"]])[0]
-    assert any(status == 1 and "no equilibrium" in text for status, text in log.messages)
+    assert outputs(slave, vr, md) == before
+    assert any(status == 1 and "no equilibrium" in text and "AWA 60" in text for status, text in log.messages)
+    assert slave.getRealStatus(fmi2LastSuccessfulTime) == 1.0
     slave.terminate()
     slave.freeInstance()
-    strict, vr, md = open_slave(path, tmp_path, "strict", start={"strict": True})
+
+
+def test_a_discarded_step_changes_nothing_and_the_run_goes_on(fmu_path, tmp_path):
+    # strict = true: AWS = 0 (no wind, no equilibrium) discards the step; not terminated
+    path, _ = fmu_path
+    log = Logger()
+    slave, vr, md = open_slave(path, tmp_path, "strict", logger=log, start={"strict": True})
+    twin, _, _ = open_slave(path, tmp_path, "twin", start={"strict": True})
+    before = outputs(slave, vr, md)
+    state = [slave.getBoolean([vr["converged"]]), slave.getInteger([vr["iterations"]])]
+    slave.setReal([vr["AWS"]], [0.0])
     with pytest.raises(FMICallException) as exc:
-        strict.doStep(0.0, 1.0)
+        slave.doStep(0.0, 1.0)
+    assert exc.value.status == 2  # fmi2Discard
+    assert slave.getBooleanStatus(fmi2Terminated) is False
+    assert slave.getRealStatus(fmi2LastSuccessfulTime) == 0.0
+    assert outputs(slave, vr, md) == before
+    assert [slave.getBoolean([vr["converged"]]), slave.getInteger([vr["iterations"]])] == state
+    assert any(status == 2 and "AWS = 0" in text for status, text in log.messages), log.messages
+    # the identical step again would be discarded again: refused (a master retrying it would loop)
+    with pytest.raises(FMICallException) as exc:
+        slave.doStep(0.0, 1.0)
+    assert exc.value.status == 3
+    # the next step with wind is the one an instance that never saw AWS = 0 takes
+    for s in (slave, twin):
+        s.setReal([vr["AWS"], vr["AWA"]], [9.0, 40.0])
+        s.doStep(0.0, 1.0)
+    assert outputs(slave, vr, md) == outputs(twin, vr, md)
+    for s in (slave, twin):
+        s.terminate()
+        s.freeInstance()
+
+
+def test_one_bad_sample_does_not_end_the_simulation(fmu_path, tmp_path):
+    # fmpy.simulate_fmu through an input table with AWS = 0 at t = 4 s: all 11 rows; the
+    # step at t = 4 keeps the outputs (warning), and from t = 6 the rows are a clean run's
+    path, _ = fmu_path
+    t = np.arange(11.0)
+    clean = np.array([(ti, 8.0, 30.0 + 2.0 * ti) for ti in t], dtype=[("time", float), ("AWS", float),
+                                                                      ("AWA", float)])
+    bad = clean.copy()
+    bad["AWS"][4] = 0.0
+    names = ["drive", "side", "heel_moment", "clew.Fx", "converged"]
+    ref = fmpy.simulate_fmu(str(path), stop_time=10.0, output_interval=1.0, input=clean, output=names)
+    got = fmpy.simulate_fmu(str(path), stop_time=10.0, output_interval=1.0, input=bad, output=names)
+    assert len(got) == len(ref) == 11
+    assert not got["converged"][5] and all(got["converged"][k] for k in range(11) if k != 5)
+    for name in names[:-1]:
+        np.testing.assert_allclose(got[name][:5], ref[name][:5], rtol=1e-12)
+        assert got[name][5] == got[name][4]                     # kept
+        np.testing.assert_allclose(got[name][6:], ref[name][6:], rtol=1e-6)
+
+
+def test_failed_initialisation_is_an_error(fmu_path, tmp_path):
+    path, _ = fmu_path
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    for start, word in (({"AWS": 0.0}, "AWS = 0"), ({"results_dir": str(blocker / "vtu")}, "results_dir")):
+        log = Logger()
+        slave, vr, md = open_slave(path, tmp_path, "fail", logger=log, start=start, initialise=False)
+        with pytest.raises(FMICallException) as exc:
+            slave.exitInitializationMode()
+        assert exc.value.status == 3
+        assert any(status == 3 and word in text for status, text in log.messages), log.messages
+        with pytest.raises(FMICallException):
+            slave.doStep(0.0, 1.0)                   # no step after a failed initialisation
+        slave.reset()                                # reset, and initialise with good values
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        assert slave.getBoolean([vr["converged"]])[0]
+        slave.freeInstance()
+
+
+def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
+    # Wind over port (AWA < 0): the rig set on the other side, i.e. the starboard case
+    # mirrored about the centreplane y = 0 (heel and clew.dy mirrored with it). Forces
+    # along y and the moments about x and z reverse; drive, lift, drag do not.
+    path, _ = fmu_path
+    star, vr, md = open_slave(path, tmp_path, "star", start={"AWA": 35.0, "heel": 5.0, "clew.dy": 0.05})
+    port, _, _ = open_slave(path, tmp_path, "port", start={"AWA": -35.0, "heel": -5.0, "clew.dy": -0.05})
+    s, p = outputs(star, vr, md), outputs(port, vr, md)
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"} | {k for k in s if k.endswith(".Fy")}
+    for k in s:
+        want = -s[k] if k in flips else s[k]
+        assert p[k] == pytest.approx(want, rel=1e-9, abs=1e-9), k
+    # a boat on port tack is pushed to starboard and heels to starboard
+    assert s["side"] > 0 and p["side"] < 0 and p["heel_moment"] < 0 and p["drive"] == pytest.approx(s["drive"])
+    # tacking in one instance: a step from +35 to -35 reaches the same equilibrium
+    star.setReal([vr["AWA"], vr["heel"], vr["clew.dy"]], [-35.0, -5.0, -0.05])
+    star.doStep(0.0, 1.0)
+    assert star.getBoolean([vr["converged"]])[0]
+    tacked = outputs(star, vr, md)
+    for k in ("drive", "side", "heel_moment", "clew.Fy"):
+        assert tacked[k] == pytest.approx(p[k], rel=1e-6), k
+    for x in (star, port):
+        x.terminate()
+        x.freeInstance()
+
+
+def test_step_budget_is_honoured(fmu_path, tmp_path):
+    # AWA 35 -> 5 deg from the drawing sail takes 96 Newton iterations and about 2 s on
+    # the small mesh; budgets below that stop the step with a warning, outputs kept
+    import time
+
+    path, _ = fmu_path
+    for start, check in (({"max_step_time": 0.5}, "max_step_time = 0.5 s"),
+                         ({"max_iterations": 10}, "10 Newton iterations")):
+        log = Logger()
+        slave, vr, md = open_slave(path, tmp_path, "budget", logger=log, start=start)
+        before = outputs(slave, vr, md)
+        slave.setReal([vr["AWA"]], [5.0])
+        t0 = time.perf_counter()
+        slave.doStep(0.0, 1.0)
+        took = time.perf_counter() - t0
+        assert not slave.getBoolean([vr["converged"]])[0] and outputs(slave, vr, md) == before
+        assert any(status == 1 and check in text for status, text in log.messages), log.messages
+        if "max_step_time" in start:
+            assert took < 0.5 + 0.5
+        else:
+            # each Newton run is capped at the budget left; one solve may run Newton up to 9
+            # times (warm start, tensioned guess, a load ramp with up to 6 halvings): 90 measured
+            assert slave.getInteger([vr["iterations"]])[0] <= 9 * 10
+        slave.terminate()
+        slave.freeInstance()
+    # strict: the budget discards the step instead
+    slave, vr, md = open_slave(path, tmp_path, "strict_budget", start={"max_step_time": 0.5, "strict": True})
+    slave.setReal([vr["AWA"]], [5.0])
+    with pytest.raises(FMICallException) as exc:
+        slave.doStep(0.0, 1.0)
     assert exc.value.status == 2
-    strict.terminate()
-    strict.freeInstance()
+    slave.terminate()
+    slave.freeInstance()
 
 
 def test_fmpy_simulate_api_and_command_line(fmu_path, tmp_path):
