@@ -3,8 +3,8 @@ co-simulation and resident memory over a long run.
 
 Meshes: the built-in mainsail (divisions = [10]) and a small copy (divisions = [6]).
 Each measurement runs in its own Python process (this script re-invoked with --worker),
-so imports, the pythonfmu/fmpy start-up and the numba kernel-cache load are counted and
-one measurement cannot warm the next.
+so imports, the FMU's solver-worker start-up and the numba kernel-cache load are counted
+and one measurement cannot warm the next.
 
 1. instantiate + initialise: FMU2Slave instantiate .. exitInitializationMode (the first,
    cold equilibrium) in a fresh process, with the on-disk numba cache as found (normally
@@ -12,11 +12,12 @@ one measurement cannot warm the next.
 2. the first doStep after initialisation (AWA +1 deg) and the median warm doStep over
    alternating AWA -1/+1 deg changes;
 3. FMI-layer overhead: each warm doStep (setReal + doStep + getReal of all outputs) is
-   paired with the same warm equilibrium computed directly by membrane_core.cosim.equilibrium
-   (same inputs, same warm start); also the time inside cosim.equilibrium during each
-   doStep, measured by wrapping it, which isolates the layer from run-to-run noise;
+   paired with the same step taken in this process by membrane_core.fmi.step on a model
+   of its own (same inputs, same warm start, the code the solver worker runs), so the
+   difference is the native layer plus the socket round trip to the worker;
 4. a 100-step fmpy.simulate_fmu run (AWA 30 -> 60 deg, AWS gusting 7-9 m/s);
-5. VmRSS after 100 and 2000 steps on the small mesh.
+5. VmRSS of the master process and of the solver worker after 100 and 2000 steps on the
+   small mesh.
 
     python benchmarks/bench_fmu.py [--quick] [--memory-steps 2000] [--repeats 3]
 """
@@ -37,6 +38,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# the FMU's solver worker runs one BLAS thread (fmu_src/MembraneWing.py); so does the
+# in-process step it is paired with, so that the pair differs by the FMI layer alone
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 MAINSAIL = ROOT / "membrane_core" / "cases" / "mainsail.toml"
 
 TARGET_INIT_S = 5.0
@@ -46,12 +50,20 @@ TARGET_GROWTH_MB = 2.0    # "no growth": under 2 MB between step 100 and step 20
 
 
 # ---------------------------------------------------------------------------- helpers
-def rss_mb() -> float:
-    with open("/proc/self/status") as fh:
+def rss_mb(pid: int | str = "self") -> float:
+    with open(f"/proc/{pid}/status") as fh:
         for line in fh:
             if line.startswith("VmRSS:"):
                 return float(line.split()[1]) / 1024.0
     return math.nan
+
+
+def child_pids() -> list[int]:
+    """Processes this one started (the FMU's solver workers)."""
+    out = []
+    for task in Path("/proc/self/task").iterdir():
+        out += [int(p) for p in (task / "children").read_text().split()]
+    return out
 
 
 def kernel_cache_dir(env: dict | None = None) -> Path:
@@ -118,27 +130,14 @@ def worker_init(args) -> dict:
 
 
 def worker_steps(args) -> dict:
-    """First step, warm steps and the paired direct cosim.equilibrium."""
+    """First step, warm steps and the paired in-process membrane_core.fmi.step."""
     slave, vr, md, unzip, t = open_slave(args.fmu)
-    # the FMU's own membrane_core (already imported by the slave into this interpreter)
-    from membrane_core import cosim
-    from membrane_core.case import load_case
+    resources = Path(unzip) / "resources"
+    sys.path.insert(0, str(resources))   # the FMU's own membrane_core
     from membrane_core import fmi as fmi_mod
 
-    inside = []
-    original = cosim.equilibrium
-
-    def timed_equilibrium(*a, **k):
-        t0 = time.perf_counter()
-        try:
-            return original(*a, **k)
-        finally:
-            inside.append(time.perf_counter() - t0)
-    cosim.equilibrium = timed_equilibrium  # fmi._solve calls cosim.equilibrium by attribute
-
-    base = load_case(Path(unzip) / "resources" / fmi_mod.CASE_FILE)
-    start = cosim.default_inputs(base)
-    ed, rho = slave.getReal([vr["Ed"], vr["rho"]])
+    model = fmi_mod.load_model(resources)
+    assert fmi_mod.initialise(model).ok   # the cold start, untimed
     names = real_outputs(md)
     refs = [vr[n] for n in names]
     iters_ref = vr["iterations"]
@@ -152,43 +151,29 @@ def worker_steps(args) -> dict:
         return dt, dict(zip(names, out)), int(slave.getInteger([iters_ref])[0]), \
             bool(slave.getBoolean([vr["converged"]])[0])
 
+    def direct(awa):
+        t0 = time.perf_counter()
+        model.values["AWA"] = awa
+        fmi_mod.step(model)
+        out = {n: model.values[n] for n in names}
+        return time.perf_counter() - t0, out
+
     # 2a. first doStep after initialisation, AWA +1 deg
-    awa0 = start.AWA
+    awa0 = float(model.values["AWA"])
     first_dt, _, first_it, first_ok = fmu_step(0, awa0 + 1.0)
-    fmu_inside_first = inside[-1]
+    direct(awa0 + 1.0)
 
-    # direct chain: cold solve of the start inputs (untimed), then the same first step
-    d_prev = start
-    r = original(base, start, None, None, Ed=ed, rho=rho)
-    d_x = r.nodes
-    inp = cosim.Inputs(AWS=start.AWS, AWA=awa0 + 1.0, heel=start.heel, displacements=start.displacements)
-    r = original(base, inp, d_prev, d_x, Ed=ed, rho=rho)
-    d_x, d_prev = r.nodes, inp
-
-    # 2b/3. warm steps alternating -1/+1 deg, each FMU step paired with the direct solve
-    fmu_dt, direct_dt, fmu_in, its, rel_diff, all_ok = [], [], [], [], [], first_ok
-    awa = awa0 + 1.0
+    # 2b/3. warm steps alternating -1/+1 deg, each FMU step paired with the direct one
+    fmu_dt, direct_dt, its, rel_diff, all_ok = [], [], [], [], first_ok
     for k in range(1, args.warm_steps + 1):
         awa = awa0 if k % 2 else awa0 + 1.0
-        inp = cosim.Inputs(AWS=start.AWS, AWA=awa, heel=start.heel, displacements=start.displacements)
-
-        def direct():
-            nonlocal d_x, d_prev
-            t0 = time.perf_counter()
-            res = original(base, inp, d_prev, d_x, Ed=ed, rho=rho)
-            out = cosim.outputs(base, res)
-            dt = time.perf_counter() - t0
-            d_x, d_prev = res.nodes, inp
-            return dt, out
-
         if k % 2:          # alternate the order so neither side always runs second
             dt_f, got, it, ok = fmu_step(k, awa)
-            dt_d, want = direct()
+            dt_d, want = direct(awa)
         else:
-            dt_d, want = direct()
+            dt_d, want = direct(awa)
             dt_f, got, it, ok = fmu_step(k, awa)
         fmu_dt.append(dt_f)
-        fmu_in.append(inside[-1])
         direct_dt.append(dt_d)
         its.append(it)
         all_ok = all_ok and ok
@@ -197,8 +182,8 @@ def worker_steps(args) -> dict:
     slave.freeInstance()
     shutil.rmtree(unzip, ignore_errors=True)
     ratios = [f / d for f, d in zip(fmu_dt, direct_dt)]
-    layer = [f - i for f, i in zip(fmu_dt, fmu_in)]
-    return {"first_step": first_dt, "first_inside": fmu_inside_first, "first_iterations": first_it,
+    layer = [f - d for f, d in zip(fmu_dt, direct_dt)]
+    return {"first_step": first_dt, "first_iterations": first_it,
             "warm_median": statistics.median(fmu_dt), "warm_min": min(fmu_dt), "warm_max": max(fmu_dt),
             "direct_median": statistics.median(direct_dt),
             "overhead_paired": statistics.median(ratios) - 1.0,
@@ -243,9 +228,10 @@ def worker_memory(args) -> dict:
     slave, vr, md, unzip, t = open_slave(args.fmu)
     refs = [vr[n] for n in real_outputs(md)]
     marks = sorted({1, 10, 100, *range(250, args.memory_steps + 1, 250), args.memory_steps})
-    samples, failures = {}, 0
+    samples, worker, failures = {}, {}, 0
+    (pid,) = child_pids()
     gc.collect()
-    samples[0] = rss_mb()
+    samples[0], worker[0] = rss_mb(), rss_mb(pid)
     t0 = time.perf_counter()
     for k in range(1, args.memory_steps + 1):
         slave.setReal([vr["AWA"]], [35.0 + 1.5 * math.sin(2 * math.pi * k / 40.0)])
@@ -254,12 +240,12 @@ def worker_memory(args) -> dict:
         failures += not slave.getBoolean([vr["converged"]])[0]
         if k in marks:
             gc.collect()
-            samples[k] = rss_mb()
+            samples[k], worker[k] = rss_mb(), rss_mb(pid)
     wall = time.perf_counter() - t0
     slave.terminate()
     slave.freeInstance()
     shutil.rmtree(unzip, ignore_errors=True)
-    return {"rss": samples, "wall": wall, "not_converged": failures, "steps": args.memory_steps}
+    return {"rss": samples, "worker_rss": worker, "wall": wall, "not_converged": failures, "steps": args.memory_steps}
 
 
 WORKERS = {"init": worker_init, "steps": worker_steps, "sim": worker_sim, "memory": worker_memory}
@@ -358,7 +344,7 @@ def main() -> None:
     # 2 + 3. steps and overhead
     print(f"\n[{load()}]", end="")
     print(f"\n2./3. first step and warm steps (AWA alternating -1/+1 deg, {args.warm_steps} steps), "
-          "FMU vs direct cosim.equilibrium")
+          "FMU vs the same step in this process (membrane_core.fmi.step)")
     print(f"{'mesh':>13} | {'first step':>10} {'iter':>4} | {'warm med':>8} {'min':>6} {'max':>6} {'iter':>4} | "
           f"{'direct med':>10} | {'paired ovh':>10} {'ovh of med':>10} | {'layer/step':>10} {'layer':>8} | "
           f"{'drive diff':>10}   (/1thr: NUMBA_NUM_THREADS=OPENBLAS_NUM_THREADS=1)")
@@ -393,11 +379,14 @@ def main() -> None:
     print(f"\n[{load()}]", end="")
     print(f"\n5. resident memory, small mesh, {args.memory_steps} steps (AWA 35 +- 1.5 deg)")
     mem = run_worker("memory", meshes["small"]["fmu"], args)
-    rss = {int(k): v for k, v in mem["rss"].items()}
-    print("   step : " + " ".join(f"{k:>6}" for k in rss))
-    print("   MB   : " + " ".join(f"{v:>6.1f}" for v in rss.values()))
+    host_rss = {int(k): v for k, v in mem["rss"].items()}
+    rss = {int(k): v for k, v in mem["worker_rss"].items()}
+    print("   step      : " + " ".join(f"{k:>6}" for k in rss))
+    print("   worker MB : " + " ".join(f"{v:>6.1f}" for v in rss.values()))
+    print("   master MB : " + " ".join(f"{v:>6.1f}" for v in host_rss.values()))
     last = args.memory_steps
     growth = rss[last] - rss[100]
+    print(f"   master process: {host_rss[100]:.1f} -> {host_rss[last]:.1f} MB ({host_rss[last] - host_rss[100]:+.1f} MB)")
     print(f"   after 100: {rss[100]:.1f} MB, after {last}: {rss[last]:.1f} MB, growth {growth:+.1f} MB "
           f"({1024 * growth / (last - 100):+.2f} kB/step); {mem['wall']:.0f} s, "
           f"{mem['not_converged']} steps not converged")
@@ -416,7 +405,8 @@ def main() -> None:
     print(f"  FMU overhead < {100 * TARGET_OVERHEAD:g} % of a step: paired {100 * steps[d]['overhead_paired']:+.1f} %, "
           f"layer time {100 * steps[d]['layer_fraction']:.2f} % ({1e3 * steps[d]['layer_median_s']:.2f} ms) -> "
           f"{verdict(steps[d]['overhead_paired'] < TARGET_OVERHEAD and steps[d]['layer_fraction'] < TARGET_OVERHEAD)}")
-    print(f"  no memory growth (< {TARGET_GROWTH_MB:g} MB from step 100 to {last}, small mesh): {growth:+.1f} MB -> "
+    print(f"  no memory growth (< {TARGET_GROWTH_MB:g} MB from step 100 to {last}, small mesh, solver worker): "
+          f"{growth:+.1f} MB -> "
           f"{verdict(growth < TARGET_GROWTH_MB)}")
     shutil.rmtree(tmp, ignore_errors=True)
 
