@@ -15,7 +15,7 @@
  *
  * What it never does: load Python into the host process, install signal handlers, start
  * threads, or call exit/abort. A worker that dies or overruns twice the step's time
- * budget (plus 30 s) is killed and the call returns fmi2Error; fmi2Reset or
+ * budget (plus 10 s) is killed and the call returns fmi2Error; fmi2Reset or
  * fmi2SetFMUstate start a new one.
  *
  * The FMI 2.0 types and function signatures are declared here from the FMI 2.0.x
@@ -574,7 +574,7 @@ static int step_timeout_ms(Instance *c) {
     if (c->step_time_var < 0) return -1;
     double limit = c->vars[c->step_time_var].r;
     if (!(limit > 0)) return -1;
-    double ms = (2 * limit + 30) * 1000;
+    double ms = (2 * limit + 10) * 1000;
     return ms > INT_MAX ? INT_MAX : (int)ms;
 }
 

@@ -78,6 +78,21 @@ def test_c_master_runs_20_times(host):
     assert 0 < drive35 < drive36        # more drive when bearing away, close-hauled
 
 
+def test_cpp_master_runs(host, tmp_path):
+    # the same master compiled as C++ (the FMI functions are plain C symbols)
+    cxx = shutil.which("g++") or shutil.which("c++")
+    if not cxx:
+        pytest.skip("no C++ compiler (g++ or c++) on PATH")
+    cmd, env = host
+    exe = tmp_path / "fmi2_test_host_cpp"
+    subprocess.run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST), "-ldl"],
+                   check=True, capture_output=True)
+    run = subprocess.run([str(exe), *cmd[1:], "3"], capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr[-1500:]
+    c = subprocess.run(cmd + ["3"], capture_output=True, text=True, env=env, timeout=300)
+    assert run.stdout == c.stdout and len(run.stdout.splitlines()) == 3
+
+
 def test_c_master_matches_fmpy(host, fmu):
     import fmpy
     import numpy as np
@@ -169,3 +184,52 @@ def test_c_master_is_clean_under_valgrind(host):
     assert run.returncode == 0, run.stderr[-3000:]
     assert "ERROR SUMMARY: 0 errors" in run.stderr
     assert "Invalid read" not in run.stderr and "Invalid write" not in run.stderr
+
+
+HANGING_WORKER = """#!{python}
+# the FMU's solver worker with a step that never returns (a solver stuck in compiled code)
+import runpy, sys, time
+sys.argv = sys.argv[2:]                     # drop -E: [MembraneWing.py, resources]
+sys.path.insert(0, sys.argv[1])
+from membrane_core import fmi
+fmi.step = lambda model: time.sleep(3600)
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def test_a_stuck_step_is_stopped_at_the_hard_limit(fmu, tmp_path, monkeypatch):
+    # the layer waits 2 max_step_time + 10 s for an answer, then kills the worker: fmi2Error;
+    # fmi2Reset starts a new worker and the instance initialises again
+    import time
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    fake = tmp_path / "hanging_python"
+    fake.write_text(HANGING_WORKER.format(python=sys.executable))
+    fake.chmod(0o755)
+    monkeypatch.setenv("MEMBRANE_WING_PYTHON", str(fake))
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
+                      modelIdentifier="MembraneWing", instanceName="stuck")
+    slave.instantiate(loggingOn=False)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["max_step_time"]], [0.25])
+    slave.exitInitializationMode()
+    t0 = time.perf_counter()
+    with pytest.raises(FMICallException) as exc:
+        slave.doStep(0.0, 1.0)
+    took = time.perf_counter() - t0
+    assert exc.value.status == 3 and 10.4 <= took < 10.5 + 5.0
+    with pytest.raises(FMICallException):
+        slave.doStep(0.0, 1.0)                      # no worker: an error, not a crash
+    slave.reset()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    assert slave.getBoolean([vr["converged"]])[0]
+    slave.terminate()
+    slave.freeInstance()
