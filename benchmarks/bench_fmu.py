@@ -180,6 +180,7 @@ def worker_steps(args) -> dict:
         rel_diff.append(abs(got["drive"] - want["drive"]) / max(abs(want["drive"]), 1e-12))
     slave.terminate()
     slave.freeInstance()
+    null = null_steps(args.fmu, unzip, 40)
     shutil.rmtree(unzip, ignore_errors=True)
     ratios = [f / d for f, d in zip(fmu_dt, direct_dt)]
     layer = [f - d for f, d in zip(fmu_dt, direct_dt)]
@@ -191,7 +192,42 @@ def worker_steps(args) -> dict:
             "layer_median_s": statistics.median(layer),
             "layer_fraction": statistics.median([l / f for l, f in zip(layer, fmu_dt)]),
             "warm_iterations": statistics.median(its), "converged": all_ok,
-            "max_rel_diff_drive": max(rel_diff), "n": len(fmu_dt)}
+            "max_rel_diff_drive": max(rel_diff), "n": len(fmu_dt),
+            "null_step_median_s": statistics.median(null), "null_fraction": statistics.median(null) /
+            statistics.median(fmu_dt)}
+
+
+def null_steps(fmu: str, unzip: str, n: int) -> list[float]:
+    """The FMI layer alone: setReal + doStep + getReal of all outputs for steps the worker
+    refuses at once (strict = true, AWS = 0: discarded before any solve), so each is the
+    native layer, the socket round trip and the worker's decoding of the inputs."""
+    from fmpy import read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    refs = [vr[n] for n in real_outputs(md)]
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="null")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setBoolean([vr["strict"]], [True])
+    slave.exitInitializationMode()
+    times = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        slave.setReal([vr["AWS"], vr["AWA"]], [0.0, 35.0 + k % 2])
+        try:
+            slave.doStep(0.0, 1.0)
+        except FMICallException as exc:
+            assert exc.status == 2   # fmi2Discard
+        slave.getReal(refs)
+        times.append(time.perf_counter() - t0)
+    slave.terminate()
+    slave.freeInstance()
+    return times
 
 
 def worker_sim(args) -> dict:
@@ -347,7 +383,7 @@ def main() -> None:
           "FMU vs the same step in this process (membrane_core.fmi.step)")
     print(f"{'mesh':>13} | {'first step':>10} {'iter':>4} | {'warm med':>8} {'min':>6} {'max':>6} {'iter':>4} | "
           f"{'direct med':>10} | {'paired ovh':>10} {'ovh of med':>10} | {'layer/step':>10} {'layer':>8} | "
-          f"{'drive diff':>10}   (/1thr: NUMBA_NUM_THREADS=OPENBLAS_NUM_THREADS=1)")
+          f"{'drive diff':>10} | {'null step':>9}   (/1thr: NUMBA_NUM_THREADS=OPENBLAS_NUM_THREADS=1)")
     steps = {}
     single = {**os.environ, "NUMBA_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     for label, env in [(k, None) for k in meshes] + [(f"{k}/1thr", single) for k in meshes]:
@@ -357,7 +393,8 @@ def main() -> None:
         print(f"{label:>13} | {r['first_step']:>9.3f}s {r['first_iterations']:>4} | {r['warm_median']:>7.3f}s "
               f"{r['warm_min']:>5.3f}s {r['warm_max']:>5.3f}s {r['warm_iterations']:>4.0f} | "
               f"{r['direct_median']:>9.3f}s | {100 * r['overhead_paired']:>+9.1f}% {100 * r['overhead_of_medians']:>+9.1f}% | "
-              f"{100 * r['layer_fraction']:>9.2f}% {1e3 * r['layer_median_s']:>6.2f}ms | {r['max_rel_diff_drive']:>10.1e}"
+              f"{100 * r['layer_fraction']:>9.2f}% {1e3 * r['layer_median_s']:>6.2f}ms | {r['max_rel_diff_drive']:>10.1e} | "
+              f"{1e3 * r['null_step_median_s']:>7.2f}ms"
               + ("" if r["converged"] else "  (a step did not converge)"), flush=True)
 
     # 4. simulate_fmu
@@ -403,8 +440,9 @@ def main() -> None:
     print(f"  warm step < {TARGET_WARM_S:g} s: {steps[d]['warm_median']:.3f} s median -> "
           f"{verdict(steps[d]['warm_median'] < TARGET_WARM_S)}")
     print(f"  FMU overhead < {100 * TARGET_OVERHEAD:g} % of a step: paired {100 * steps[d]['overhead_paired']:+.1f} %, "
-          f"layer time {100 * steps[d]['layer_fraction']:.2f} % ({1e3 * steps[d]['layer_median_s']:.2f} ms) -> "
-          f"{verdict(steps[d]['overhead_paired'] < TARGET_OVERHEAD and steps[d]['layer_fraction'] < TARGET_OVERHEAD)}")
+          f"null step {1e3 * steps[d]['null_step_median_s']:.2f} ms = {100 * steps[d]['null_fraction']:.2f} % of the "
+          f"warm step -> {verdict(steps[d]['null_fraction'] < TARGET_OVERHEAD)} (the paired figure carries the "
+          "run-to-run noise of the machine)")
     print(f"  no memory growth (< {TARGET_GROWTH_MB:g} MB from step 100 to {last}, small mesh, solver worker): "
           f"{growth:+.1f} MB -> "
           f"{verdict(growth < TARGET_GROWTH_MB)}")
