@@ -1,5 +1,5 @@
-"""Co-simulation semantics behind MembraneWing.fmu (the slave in fmu_src/ only maps FMI
-variables to these functions).
+"""Co-simulation semantics behind MembraneWing.fmu (membrane_core.fmi and the solver
+worker in fmu_src/ only map FMI variables to these functions).
 
 Each communication point is the quasi-static equilibrium for the inputs at the end of the
 step, warm-started from the previous shape. A large input jump is crossed by internal
@@ -104,9 +104,11 @@ def mirrored_outputs(values: Mapping[str, float]) -> dict[str, float]:
     """Outputs mirrored about the centreplane y = 0: force components along y change sign
     (Fy, side, every restraint group's G.Fy), and so do the moments about x and z (a moment
     is a pseudo-vector: under y -> -y, Mx = y Fz - z Fy and Mz = x Fy - y Fx change sign,
-    My does not); heel_moment = -Mx follows Mx. Lift, drag, drive, ce_height, tensions and
-    stresses are unchanged."""
-    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"}
+    My does not); heel_moment = -Mx follows Mx. Lift and CL change sign too: they are
+    components along drag x z (flow.boat_axes), a right-handed axis that the mirror
+    reverses, so they agree with a solve of the mirrored case itself. Drag, drive,
+    ce_height, tensions and stresses are unchanged."""
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment", "lift", "CL"}
     return {k: (-v if (k in flips or k.endswith(".Fy")) else v) for k, v in values.items()}
 
 

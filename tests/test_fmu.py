@@ -301,17 +301,29 @@ def test_failed_initialisation_is_an_error(fmu_path, tmp_path):
 def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
     # Wind over port (AWA < 0): the rig set on the other side, i.e. the starboard case
     # mirrored about the centreplane y = 0 (heel and clew.dy mirrored with it). Forces
-    # along y and the moments about x and z reverse; drive, lift, drag do not.
-    path, _ = fmu_path
+    # along y, the moments about x and z, and lift (along the right-handed drag x z) reverse;
+    # drive and drag do not.
+    from membrane_core.analysis import solve
+
+    path, case_file = fmu_path
     star, vr, md = open_slave(path, tmp_path, "star", start={"AWA": 35.0, "heel": 5.0, "clew.dy": 0.05})
     port, _, _ = open_slave(path, tmp_path, "port", start={"AWA": -35.0, "heel": -5.0, "clew.dy": -0.05})
     s, p = outputs(star, vr, md), outputs(port, vr, md)
-    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"} | {k for k in s if k.endswith(".Fy")}
+    # outside the FMU: the core's own solve of the port-tack case file (boom corner at -y)
+    text = SMALL.replace("[-4.3467, 1.1647, 1.8]", "[-4.3467, -1.1647, 1.8]")
+    assert text != SMALL
+    mirrored_file = tmp_path / "port-tack.toml"
+    mirrored_file.write_text(text)
+    port_case = load_case(mirrored_file, ["flow.awa_deg=-35", "flow.heel_deg=-5", "restraint.3.displacement=[0,-0.05,0]"])
+    direct = cosim.outputs(port_case, solve(port_case))
+    for k, v in direct.items():
+        assert p[k] == pytest.approx(v, rel=1e-6, abs=1e-6), k
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment", "lift", "CL"} | {k for k in s if k.endswith(".Fy")}
     for k in s:
         want = -s[k] if k in flips else s[k]
         assert p[k] == pytest.approx(want, rel=1e-9, abs=1e-9), k
     # a boat on port tack is pushed to starboard and heels to starboard
-    assert s["side"] > 0 and p["side"] < 0 and p["heel_moment"] < 0 and p["drive"] == pytest.approx(s["drive"])
+    assert s["side"] > 0 and p["side"] < 0 and p["heel_moment"] < 0 and p["drive"] == s["drive"] > 0
     # tacking in one instance: a step from +35 to -35 reaches the same equilibrium
     star.setReal([vr["AWA"], vr["heel"], vr["clew.dy"]], [-35.0, -5.0, -0.05])
     star.doStep(0.0, 1.0)
