@@ -45,6 +45,8 @@ _DOWNSTREAM_COS = float(np.cos(np.radians(45.0)))
 _SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
 # Smallest barycentric coordinate a shifted control point may have (keeps it inside slivers).
 _CP_MARGIN = 0.05
+# Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule).
+_CHORD_SHIFT = 0.25
 
 
 @dataclass(frozen=True)
@@ -239,7 +241,7 @@ def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_f
         c = d @ t[p] / np.linalg.norm(d, axis=1)
         k = int(np.argmin(c) if is_te[p] else np.argmax(c))
         if abs(c[k]) > _DOWNSTREAM_COS:
-            move(p, int(nb[k]), -0.25 if is_te[p] else 0.25)
+            move(p, int(nb[k]), -_CHORD_SHIFT if is_te[p] else _CHORD_SHIFT)
     # free side edges: boundary segments roughly along the flow that shed no wake
     te_keys = set(map(tuple, np.sort(te_sides, axis=1).tolist()))
     side_edge: dict[int, np.ndarray] = {}
