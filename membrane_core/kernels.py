@@ -62,9 +62,12 @@ _CORE = 1e-10
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _segment(px, py, pz, ax, ay, az, bx, by, bz):
+def _segment(px, py, pz, ax, ay, az, bx, by, bz, core):
     """Velocity at p of a unit-strength straight vortex from a to b (Katz & Plotkin 2001,
-    eq. 10.115). Returns (vx, vy, vz), 1/m."""
+    eq. 10.115) with a finite core of radius core * |b - a|: at distance h from the line
+    the 1/h^2 factor becomes 1/sqrt(h^4 + r_c^4) (the n = 2 core of Vatistas et al.,
+    Exp. Fluids 11, 1991), so the velocity stays below 1/(2 sqrt(2) pi r_c) and is the
+    Biot-Savart value to 0.7 % beyond 3 r_c. Returns (vx, vy, vz), 1/m."""
     r1x, r1y, r1z = px - ax, py - ay, pz - az
     r2x, r2y, r2z = px - bx, py - by, pz - bz
     cx = r1y * r2z - r1z * r2y
@@ -77,14 +80,16 @@ def _segment(px, py, pz, ax, ay, az, bx, by, bz):
         return 0.0, 0.0, 0.0
     r1 = np.sqrt(r1x * r1x + r1y * r1y + r1z * r1z)
     r2 = np.sqrt(r2x * r2x + r2y * r2y + r2z * r2z)
+    rc4 = (core * l2) ** 4                      # (r_c |b - a|)^4, r_c = core |b - a|
     k = (r0x * (r1x / r1 - r2x / r2) + r0y * (r1y / r1 - r2y / r2) + r0z * (r1z / r1 - r2z / r2)) / (
-        _FOUR_PI * c2)
+        _FOUR_PI * np.sqrt(c2 * c2 + rc4))
     return k * cx, k * cy, k * cz
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz):
-    """Velocity at p of a unit-strength vortex from a to infinity along unit u, 1/m."""
+def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
+    """Velocity at p of a unit-strength vortex from a to infinity along unit u, with a
+    core of radius rc (m) as in _segment, 1/m."""
     rx, ry, rz = px - ax, py - ay, pz - az
     cx = uy * rz - uz * ry
     cy = uz * rx - ux * rz
@@ -93,30 +98,33 @@ def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz):
     r = np.sqrt(rx * rx + ry * ry + rz * rz)
     if c2 <= (_CORE * r) ** 2 or r == 0.0:
         return 0.0, 0.0, 0.0
-    k = (1.0 + (ux * rx + uy * ry + uz * rz) / r) / (_FOUR_PI * c2)
+    k = (1.0 + (ux * rx + uy * ry + uz * rz) / r) / (_FOUR_PI * np.sqrt(c2 * c2 + rc ** 4))
     return k * cx, k * cy, k * cz
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign):
+def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign,
+                     core=0.0, leg_core=None):
     """Normal velocity at each control point per unit loop strength of each element.
 
     points, normals (m, 3); seg_a, seg_b (s, 3) m (bound segments, images included);
     seg_elem (s, 2) int element indices (-1 = none) with seg_sign (s, 2) the loop's sense
     along the segment; leg_p, leg_u (l, 3) wake legs (start, unit direction) with
-    leg_elem, leg_sign (l, 2). Each unique segment is evaluated once and scattered to its
-    (at most two) loops. Returns (m, m) 1/m.
+    leg_elem, leg_sign (l, 2). core: vortex core radius as a fraction of each segment's
+    length; leg_core (l,) m: the legs' core radii (None: no core). Each unique segment is
+    evaluated once and scattered to its (at most two) loops. Returns (m, m) 1/m.
     """
     m = points.shape[0]
     n_elem = m
     out = np.zeros((m, n_elem))
+    rcl = np.zeros(leg_p.shape[0]) if leg_core is None else leg_core
     for i in prange(m):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
         row = out[i]
         for j in range(seg_a.shape[0]):
             vx, vy, vz = _segment(px, py, pz, seg_a[j, 0], seg_a[j, 1], seg_a[j, 2],
-                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2])
+                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2], core)
             w = vx * nx + vy * ny + vz * nz
             for k in range(2):
                 e = seg_elem[j, k]
@@ -124,7 +132,7 @@ def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, l
                     row[e] += seg_sign[j, k] * w
         for j in range(leg_p.shape[0]):
             vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2])
+                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], rcl[j])
             w = vx * nx + vy * ny + vz * nz
             for k in range(2):
                 e = leg_elem[j, k]
@@ -134,12 +142,13 @@ def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, l
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma):
+def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma, core=0.0, leg_core=None):
     """Velocity (p, 3) m/s induced at points (p, 3) by segments of strength seg_gamma (s,)
-    m^2/s and wake legs of strength leg_gamma (l,). A segment passing through a point
-    (its own midpoint) contributes nothing there."""
+    m^2/s and wake legs of strength leg_gamma (l,), cores as in influence_matrix. A
+    segment passing through a point (its own midpoint) contributes nothing there."""
     n = points.shape[0]
     out = np.zeros((n, 3))
+    rcl = np.zeros(leg_p.shape[0]) if leg_core is None else leg_core
     for i in prange(n):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         sx = sy = sz = 0.0
@@ -148,7 +157,7 @@ def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma):
             if g == 0.0:
                 continue
             vx, vy, vz = _segment(px, py, pz, seg_a[j, 0], seg_a[j, 1], seg_a[j, 2],
-                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2])
+                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2], core)
             sx += g * vx
             sy += g * vy
             sz += g * vz
@@ -157,7 +166,7 @@ def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma):
             if g == 0.0:
                 continue
             vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2])
+                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], rcl[j])
             sx += g * vx
             sy += g * vy
             sz += g * vz

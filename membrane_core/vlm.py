@@ -47,6 +47,12 @@ _SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
 _CP_MARGIN = 0.05
 # Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule).
 _CHORD_SHIFT = 0.25
+# Vortex cores of the quarter-chord lattice (kernels._segment): a bound segment's radius is
+# 1 % of its length, a wake leg's 10 % of the mean length of the trailing-edge sides at its
+# node. A control point of the segment's own elements is at least 4 core radii away (the
+# velocity changes by < 0.2 %); a wake passing through another surface stays bounded.
+SEGMENT_CORE = 0.01
+LEG_CORE = 0.1
 
 
 @dataclass(frozen=True)
@@ -313,6 +319,21 @@ def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
     return np.vstack(P), np.vstack(U), np.concatenate(idx), np.concatenate(sgn)
 
 
+def _cores(lattice: Lattice, xv: np.ndarray, leg_index: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """Kernel core arguments: the segments' relative radius and the legs' radii (L,) m
+    (indexed like _all_legs); no cores for the paper lattice."""
+    if lattice.kind == "paper":
+        return 0.0, None
+    sides = np.linalg.norm(xv[lattice.te_sides[:, 1]] - xv[lattice.te_sides[:, 0]], axis=1)
+    total = np.zeros(len(xv))
+    count = np.zeros(len(xv))
+    for k in range(2):
+        np.add.at(total, lattice.te_sides[:, k], sides)
+        np.add.at(count, lattice.te_sides[:, k], 1.0)
+    mean = total[lattice.te_nodes] / np.maximum(count[lattice.te_nodes], 1.0)
+    return SEGMENT_CORE, LEG_CORE * mean[leg_index]
+
+
 def wake_directions(lattice: Lattice, xv: np.ndarray, onset) -> np.ndarray:
     """Unit directions (t, 3) of the wake legs: the onset flow at their lattice nodes."""
     v = onset.velocity(xv[lattice.te_nodes])
@@ -365,9 +386,11 @@ def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
     cp, nrm, _ = control_points(lattice, xv, onset)
     A, B, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
+    core, leg_core = _cores(lattice, xv, lidx)
     with kernels.threads_for(len(cp) * (len(A) + len(P))):
         return kernels.influence_matrix(cp, nrm, A, B, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
-                                        P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None])
+                                        P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None],
+                                        core, leg_core)
 
 
 def rhs(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
@@ -419,8 +442,9 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
     P, U, lidx, lsgn = _all_legs(lattice, xv, u)
     a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     mid = 0.5 * (a + b)
+    core, leg_core = _cores(lattice, xv, lidx)
     with kernels.threads_for(len(mid) * (len(A) + len(P))):
-        induced = kernels.induced_velocity(mid, A, B, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn)
+        induced = kernels.induced_velocity(mid, A, B, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
     vel = onset.velocity(mid) + induced
     f_seg = rho * seg_gamma[:, None] * np.cross(vel, b - a)
 
@@ -478,8 +502,10 @@ def induced_at(lattice: Lattice, x: np.ndarray, onset, sol: VLMSolution, points:
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
     A, B, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
+    core, leg_core = _cores(lattice, xv, lidx)
     with kernels.threads_for(len(points) * (len(A) + len(P))):
-        return kernels.induced_velocity(points, A, B, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn)
+        return kernels.induced_velocity(points, A, B, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
+                                        core, leg_core)
 
 
 def trefftz_drag(lattice: Lattice, xv: np.ndarray, onset, rho: float, gamma: np.ndarray,

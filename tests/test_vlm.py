@@ -265,3 +265,54 @@ def test_port_tack_lift_is_positive_and_mirrors_starboard():
     assert port.extra["drive"] == pytest.approx(star.extra["drive"], rel=1e-9)
     assert port.extra["side"] == pytest.approx(-star.extra["side"], rel=1e-9)
     assert port.extra["heel_moment"] == pytest.approx(-star.extra["heel_moment"], rel=1e-9)
+
+
+def _wing_and_plate_in_its_wake(offset: float, kind: str):
+    """Two pieces in one mesh: a rectangular wing at alpha 5 and, downstream, a plate lying
+    in the plane of the wing's wake legs (parallel to the onset), moved `offset` m off that
+    plane. Returns (total lift, lift on the plate), N at q = 1/2."""
+    a = np.radians(5.0)
+    wing = planform([[0, 0, 0], [1, 0, 0], [1, 2, 0], [0, 2, 0]], (4, 16))
+    normal = np.array([-np.sin(a), 0.0, np.cos(a)])
+    t = np.tan(a)
+    plate = planform(np.array([[2, 0.5, t], [3, 0.5, 2 * t], [3, 1.5, 2 * t], [2, 1.5, t]]) + offset * normal, (4, 4))
+    te = np.concatenate([wing.node_sets["trailing_edge"], plate.node_sets["trailing_edge"] + wing.n_nodes])
+    mesh = validate(np.vstack([wing.nodes, plate.nodes]),
+                    np.vstack([wing.triangles, plate.triangles + wing.n_nodes]), {"trailing_edge": te})
+    onset = wing_onset(1.0, 5.0)
+    lat = vlm.build_lattice(mesh, "trailing_edge", kind=kind, flow=onset.velocity(mesh.nodes))
+    sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
+    lift_dir = wing_axes(onset.reference_velocity)[1]
+    on_plate = lat.seg_elem[:, 0] >= wing.n_elements
+    return float(sol.force @ lift_dir), float(sol.segment_force[on_plate].sum(axis=0) @ lift_dir)
+
+
+def test_vortex_core_keeps_a_wake_through_another_surface_bounded():
+    # The wing's wake legs run through the plate's bound segments. Without a core (the
+    # paper lattice) the Kutta-Joukowski force of a segment whose midpoint is 1e-9 m from
+    # a leg is of order 1/distance: measured total lift -1.25e5 N against +0.165 N at 0
+    # offset. With the quarter-chord lattice's cores (vlm.SEGMENT_CORE, LEG_CORE) the
+    # lift changes by less than 1e-6 of itself from offset 0 to 1e-9 and 1e-7 m.
+    base_total, base_plate = _wing_and_plate_in_its_wake(0.0, "quarter-chord")
+    for offset in (1e-9, 1e-7):
+        total, plate = _wing_and_plate_in_its_wake(offset, "quarter-chord")
+        assert total == pytest.approx(base_total, rel=1e-6)
+        assert plate == pytest.approx(base_plate, rel=1e-5)
+    paper_near, _ = _wing_and_plate_in_its_wake(1e-9, "paper")
+    assert abs(paper_near) > 1e3 * abs(base_total)        # what the core prevents
+
+
+def test_vortex_core_bounds_the_velocity_of_a_wake_leg():
+    # kernels._semi_infinite with core r_c: |v| <= 1/(2 sqrt(2) pi r_c) for a unit leg, and
+    # far from its start and beyond 3 r_c the Biot-Savart value 1/(2 pi h) within 0.7 %.
+    from membrane_core import kernels
+    rc = 0.01
+    h = np.geomspace(1e-12, 0.3, 200)
+    points = np.column_stack([np.full_like(h, 50.0), h, np.zeros_like(h)])
+    none = np.zeros((0, 3))
+    v = kernels.induced_velocity(points, none, none, np.zeros(0), np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]),
+                                 np.ones(1), 0.0, np.array([rc]))
+    speed = np.linalg.norm(v, axis=1)
+    assert speed.max() <= 1.0 / (2.0 * np.sqrt(2.0) * np.pi * rc) * (1 + 1e-9)
+    far = h >= 3 * rc
+    np.testing.assert_allclose(speed[far], 1.0 / (2.0 * np.pi * h[far]), rtol=7e-3)
