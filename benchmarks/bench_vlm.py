@@ -3,6 +3,8 @@
 Same planform (the Table 1 arrow wing), same machine, same run, equal unknown counts.
 Ours is timed for assembly + LU solve + forces (`vlm.solve`), after one warm-up call so
 the numba compile (reported separately, measured in a fresh process) is not counted.
+Ours is the default quarter-chord lattice (its lattice map is built once, outside the
+timing, like the topology); the paper lattice's full-wing time is printed beside it.
 Peers: AeroSandbox's VortexLatticeMethod.run() and AVL (optvl) execute_run() with its
 matrix cache cleared, both solving the full wing (they do not use the symmetry), so their
 unknowns are 2 x n_chord x n_span. Ours is shown two ways: a full wing without images
@@ -47,9 +49,9 @@ def rss_mb() -> float:
     return peers._rss_mb()[1] or float("nan")
 
 
-def time_ours(mesh, symmetry):
+def time_ours(mesh, symmetry, kind="quarter-chord"):
     onset = wing_onset(1.0, ALPHA)
-    lattice = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry)
+    lattice = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
     vlm.solve(lattice, mesh.nodes, onset, 1.0)  # warm-up (JIT already cached on disk)
     times = []
     peers._reset_hwm()
@@ -81,7 +83,7 @@ def main() -> None:
     sizes = {k: v for k, v in SIZES.items() if not args.quick or k <= 1000}
     print(f"versions: {peers.peer_versions()}")
     print(f"first call in a fresh process (import + JIT load + solve): {first_call_seconds():.2f} s")
-    header = (f"{'unknowns':>8} | {'ours full':>10} {'ours half':>10} | {'asb':>8} {'avl':>8} | "
+    header = (f"{'unknowns':>8} | {'paper full':>10} {'ours full':>10} {'ours half':>10} | {'asb':>8} {'avl':>8} | "
               f"{'asb/ours':>8} {'avl/ours':>8} | {'mem ours':>8} {'mem asb':>8} {'mem avl':>8} | "
               f"{'CL full':>7} {'CL half':>7} {'CL avl':>7}")
     print(header)
@@ -89,11 +91,12 @@ def main() -> None:
     for n, (nc, ns, pc, ps) in sizes.items():
         half = planform(HALF, (nc, ns))
         full = full_wing(*FULL[n])
+        paper_full = time_ours(full, None, "paper")
         ours_full = time_ours(full, None)
         ours_half = time_ours(half, "y=0")
         asb = peers.run_aerosandbox(HALF, pc, ps, ALPHA)
         avl = peers.run_avl(HALF, pc, ps, ALPHA)
-        print(f"{n:>8} | {ours_full['time_s']:>9.3f}s {ours_half['time_s']:>9.3f}s | "
+        print(f"{n:>8} | {paper_full['time_s']:>9.3f}s {ours_full['time_s']:>9.3f}s {ours_half['time_s']:>9.3f}s | "
               f"{asb['time_s']:>7.3f}s {avl['time_s']:>7.3f}s | "
               f"{asb['time_s'] / ours_full['time_s']:>8.1f} {avl['time_s'] / ours_full['time_s']:>8.1f} | "
               f"{ours_full['peak_mem_mb']:>7.0f}M {asb['peak_mem_mb']:>7.0f}M {avl['peak_mem_mb']:>7.0f}M | "

@@ -104,11 +104,10 @@ def mirrored_outputs(values: Mapping[str, float]) -> dict[str, float]:
     """Outputs mirrored about the centreplane y = 0: force components along y change sign
     (Fy, side, every restraint group's G.Fy), and so do the moments about x and z (a moment
     is a pseudo-vector: under y -> -y, Mx = y Fz - z Fy and Mz = x Fy - y Fx change sign,
-    My does not); heel_moment = -Mx follows Mx. Lift and CL change sign too: they are
-    components along drag x z (flow.boat_axes), a right-handed axis that the mirror
-    reverses, so they agree with a solve of the mirrored case itself. Drag, drive,
-    ce_height, tensions and stresses are unchanged."""
-    flips = {"Fy", "Mx", "Mz", "side", "heel_moment", "lift", "CL"}
+    My does not); heel_moment = -Mx follows Mx. Lift and CL do not: lift points to
+    leeward on either tack (flow.boat_axes), so a drawing sail has the same positive lift
+    mirrored. Drag, drive, ce_height, tensions and stresses are unchanged."""
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"}
     return {k: (-v if (k in flips or k.endswith(".Fy")) else v) for k, v in values.items()}
 
 

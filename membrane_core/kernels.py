@@ -56,12 +56,18 @@ import numba  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
 _FOUR_PI = 4.0 * np.pi
+# fastmath without "reassoc" and "contract": with them the summation order and the fused
+# multiply-adds of a fresh compilation differed from those of the cached code loaded by
+# later processes (results differing in the last bits), and every process - sweep
+# workers, FMU copies - must return the same bits. Measured on the 2016-element arrow
+# wing, the influence matrix takes 0.18 s with these flags against 0.29 s with all.
+_FAST = {"nnan", "ninf", "nsz", "arcp", "afn"}
 # A target closer to a vortex line than this fraction of the segment length gets no
 # velocity from it: the segment's own (singular) self-induction is excluded this way.
 _CORE = 1e-10
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=_FAST, inline="always")
 def _segment(px, py, pz, ax, ay, az, bx, by, bz, core):
     """Velocity at p of a unit-strength straight vortex from a to b (Katz & Plotkin 2001,
     eq. 10.115) with a finite core of radius core * |b - a|: at distance h from the line
@@ -80,13 +86,14 @@ def _segment(px, py, pz, ax, ay, az, bx, by, bz, core):
         return 0.0, 0.0, 0.0
     r1 = np.sqrt(r1x * r1x + r1y * r1y + r1z * r1z)
     r2 = np.sqrt(r2x * r2x + r2y * r2y + r2z * r2z)
-    rc4 = (core * l2) ** 4                      # (r_c |b - a|)^4, r_c = core |b - a|
+    rc2 = core * l2 * core * l2                 # (r_c |b - a|)^2, r_c = core |b - a|
+    rc4 = rc2 * rc2
     k = (r0x * (r1x / r1 - r2x / r2) + r0y * (r1y / r1 - r2y / r2) + r0z * (r1z / r1 - r2z / r2)) / (
         _FOUR_PI * np.sqrt(c2 * c2 + rc4))
     return k * cx, k * cy, k * cz
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=_FAST, inline="always")
 def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
     """Velocity at p of a unit-strength vortex from a to infinity along unit u, with a
     core of radius rc (m) as in _segment, 1/m."""
@@ -98,26 +105,26 @@ def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
     r = np.sqrt(rx * rx + ry * ry + rz * rz)
     if c2 <= (_CORE * r) ** 2 or r == 0.0:
         return 0.0, 0.0, 0.0
-    k = (1.0 + (ux * rx + uy * ry + uz * rz) / r) / (_FOUR_PI * np.sqrt(c2 * c2 + rc ** 4))
+    rc2 = rc * rc
+    k = (1.0 + (ux * rx + uy * ry + uz * rz) / r) / (_FOUR_PI * np.sqrt(c2 * c2 + rc2 * rc2))
     return k * cx, k * cy, k * cz
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, fastmath=_FAST)
 def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign,
-                     core=0.0, leg_core=None):
+                     core, leg_core):
     """Normal velocity at each control point per unit loop strength of each element.
 
     points, normals (m, 3); seg_a, seg_b (s, 3) m (bound segments, images included);
     seg_elem (s, 2) int element indices (-1 = none) with seg_sign (s, 2) the loop's sense
     along the segment; leg_p, leg_u (l, 3) wake legs (start, unit direction) with
     leg_elem, leg_sign (l, 2). core: vortex core radius as a fraction of each segment's
-    length; leg_core (l,) m: the legs' core radii (None: no core). Each unique segment is
+    length; leg_core (l,) m: the legs' core radii (zeros: no core). Each unique segment is
     evaluated once and scattered to its (at most two) loops. Returns (m, m) 1/m.
     """
     m = points.shape[0]
     n_elem = m
     out = np.zeros((m, n_elem))
-    rcl = np.zeros(leg_p.shape[0]) if leg_core is None else leg_core
     for i in prange(m):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
@@ -132,7 +139,7 @@ def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, l
                     row[e] += seg_sign[j, k] * w
         for j in range(leg_p.shape[0]):
             vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], rcl[j])
+                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], leg_core[j])
             w = vx * nx + vy * ny + vz * nz
             for k in range(2):
                 e = leg_elem[j, k]
@@ -141,14 +148,13 @@ def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, l
     return out
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma, core=0.0, leg_core=None):
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma, core, leg_core):
     """Velocity (p, 3) m/s induced at points (p, 3) by segments of strength seg_gamma (s,)
     m^2/s and wake legs of strength leg_gamma (l,), cores as in influence_matrix. A
     segment passing through a point (its own midpoint) contributes nothing there."""
     n = points.shape[0]
     out = np.zeros((n, 3))
-    rcl = np.zeros(leg_p.shape[0]) if leg_core is None else leg_core
     for i in prange(n):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         sx = sy = sz = 0.0
@@ -166,7 +172,7 @@ def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma, c
             if g == 0.0:
                 continue
             vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], rcl[j])
+                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], leg_core[j])
             sx += g * vx
             sy += g * vy
             sz += g * vz

@@ -107,7 +107,10 @@ def _assess(K) -> Stability:
         w = np.linalg.eigvals(K.toarray() if sp.issparse(K) else np.asarray(K, float))
     else:
         # eigenvalues mu of (K - shift)^-1 largest in modulus <-> eigenvalues of K nearest the shift
-        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8)
+        # a fixed start vector: ARPACK's default is random, and every process (a sweep's
+        # dask workers, the FMU's worker) must return the same bits for the same tangent
+        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8,
+                       v0=np.full(n, 1.0 / np.sqrt(n)))
         w = shift + 1.0 / mu
     smallest = complex(w[np.argmin(w.real)])
     negative = int(np.sum(w.real < 0))

@@ -319,11 +319,11 @@ def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
     return np.vstack(P), np.vstack(U), np.concatenate(idx), np.concatenate(sgn)
 
 
-def _cores(lattice: Lattice, xv: np.ndarray, leg_index: np.ndarray) -> tuple[float, np.ndarray | None]:
+def _cores(lattice: Lattice, xv: np.ndarray, leg_index: np.ndarray) -> tuple[float, np.ndarray]:
     """Kernel core arguments: the segments' relative radius and the legs' radii (L,) m
-    (indexed like _all_legs); no cores for the paper lattice."""
+    (indexed like _all_legs); no cores (zeros) for the paper lattice."""
     if lattice.kind == "paper":
-        return 0.0, None
+        return 0.0, np.zeros(len(leg_index))
     sides = np.linalg.norm(xv[lattice.te_sides[:, 1]] - xv[lattice.te_sides[:, 0]], axis=1)
     total = np.zeros(len(xv))
     count = np.zeros(len(xv))

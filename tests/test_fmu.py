@@ -301,8 +301,8 @@ def test_failed_initialisation_is_an_error(fmu_path, tmp_path):
 def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
     # Wind over port (AWA < 0): the rig set on the other side, i.e. the starboard case
     # mirrored about the centreplane y = 0 (heel and clew.dy mirrored with it). Forces
-    # along y, the moments about x and z, and lift (along the right-handed drag x z) reverse;
-    # drive and drag do not.
+    # along y and the moments about x and z reverse; drive, drag and lift (towards leeward
+    # on either tack, README) do not.
     from membrane_core.analysis import solve
 
     path, case_file = fmu_path
@@ -318,7 +318,8 @@ def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
     direct = cosim.outputs(port_case, solve(port_case))
     for k, v in direct.items():
         assert p[k] == pytest.approx(v, rel=1e-6, abs=1e-6), k
-    flips = {"Fy", "Mx", "Mz", "side", "heel_moment", "lift", "CL"} | {k for k in s if k.endswith(".Fy")}
+    flips = {"Fy", "Mx", "Mz", "side", "heel_moment"} | {k for k in s if k.endswith(".Fy")}
+    assert s["lift"] > 0 and p["lift"] == pytest.approx(s["lift"], rel=1e-9)
     for k in s:
         want = -s[k] if k in flips else s[k]
         assert p[k] == pytest.approx(want, rel=1e-9, abs=1e-9), k
