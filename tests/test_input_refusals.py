@@ -163,7 +163,7 @@ def test_a_mesh_too_big_for_memory_is_refused_before_it_is_built(capsys):
 
 def test_the_memory_estimate_bounds_a_measured_solve():
     """Estimated peak memory vs a measured 3200-element rigid solve (420 MB peak RSS, docs/results.md)."""
-    from membrane_core.case import estimated_elements, estimated_memory
+    from membrane_core.memory import estimated_elements, estimated_memory
     case = load_case("rectangular-wing", ["mesh.divisions=[40, 40]"])
     assert estimated_elements(case.mesh) == 3200
     assert 420e6 < estimated_memory(3200) < 3 * 420e6
