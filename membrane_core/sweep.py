@@ -619,7 +619,8 @@ def _check_header(path: Path, header: dict) -> None:
                         "cannot be checked against this sweep; use another --csv") from None
     except (OSError, ValueError) as exc:
         raise CaseError(f"--resume: {f} is unreadable ({_one_line(exc)}); use another --csv") from None
-    what = {"case_sha256": "the case file's contents", "case": "the case", "fixed": "the fixed --set overrides",
+    # the case is compared by its text (the same file reached by another path is the same case)
+    what = {"case_sha256": "the case file's contents", "fixed": "the fixed --set overrides",
             "grid": "the grid", "rigid": "--rigid"}
     for key, text in what.items():
         if old.get(key) != header[key]:
@@ -749,7 +750,11 @@ def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=Fa
             if done:
                 idle_since = None
                 continue
-            n_workers = len(client.scheduler_info().get("workers", {}))
+            try:
+                n_workers = len(client.scheduler_info().get("workers", {}))
+            except (OSError, TimeoutError) as exc:
+                raise ClusterError(f"{where}: lost the scheduler ({type(exc).__name__}: {_one_line(exc)}), with "
+                                   f"{len(pending)} points still to solve; continue with --resume") from None
             if n_workers:
                 idle_since = None
             elif idle_since is None:
