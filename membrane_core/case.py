@@ -8,8 +8,9 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -158,6 +159,7 @@ class Case:
     source: str = "<case>"
     base_dir: Path = field(default_factory=Path.cwd)
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    files: Mapping[str, bytes] = field(default_factory=dict, repr=False)   # shipped mesh files (CaseText)
 
 
 # ----------------------------------------------------------------------------- loading
@@ -181,11 +183,25 @@ class CaseText:
     text: str
     source: str
     base_dir: Path
+    files: Mapping[str, bytes] = field(default_factory=dict, repr=False)
 
     @classmethod
     def read(cls, case: str | Path) -> "CaseText":
         """A case file (its folder made absolute) or a built-in case name."""
         return cls(*_read(case))
+
+    def with_files(self, names) -> "CaseText":
+        """This text plus the bytes of the named files (mesh files, relative to base_dir or
+        absolute) that exist here: a worker without them solves these bytes."""
+        files = dict(self.files)
+        for name in names:
+            p = Path(name) if Path(name).is_absolute() else self.base_dir / name
+            if str(name) not in files and p.is_file():
+                try:
+                    files[str(name)] = p.read_bytes()
+                except OSError:
+                    pass       # build_mesh reports it where the file is needed
+        return CaseText(self.text, self.source, self.base_dir, files)
 
 
 def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...] = ()) -> Case:
@@ -203,7 +219,8 @@ def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...
     for item in overrides:
         apply_override(data, item, source)
         _replace_stiffness(data, item)
-    return parse_case(data, source=source, base_dir=base)
+    case_ = parse_case(data, source=source, base_dir=base)
+    return replace(case_, files=case.files) if isinstance(case, CaseText) and case.files else case_
 
 
 # one membrane stiffness at a time: Ed (N/m), E with thickness, or the aeroelastic number
@@ -567,7 +584,7 @@ def build_mesh(case: Case):
     try:
         if ms.file is not None:
             path = ms.file if ms.file.is_absolute() else case.base_dir / ms.file
-            mesh = read_mesh(path)
+            mesh = read_mesh(_shipped(case, path))
         else:
             check_memory(case, estimated_elements(ms))
             mesh = planform(ms.corners, ms.divisions, grading=ms.grading, span_grading=ms.span_grading,
@@ -581,6 +598,31 @@ def build_mesh(case: Case):
         raise CaseError(f"{case.source}: {exc}") from None
     check_restraints(case, mesh)
     return mesh
+
+
+def _shipped(case: Case, path: Path) -> Path:
+    """The mesh file to read: `path` itself, unless the case came with the file's bytes
+    (a sweep task) and this machine has another file there or none; then a private copy
+    of the shipped bytes, in a cache folder named by their hash."""
+    data = case.files.get(str(case.mesh.file))
+    if data is None:
+        return path
+    try:
+        if path.is_file() and path.read_bytes() == data:
+            return path
+    except OSError:
+        pass
+    import hashlib
+    import tempfile
+
+    folder = Path(tempfile.gettempdir()) / "membrane-wing-files" / hashlib.sha256(data).hexdigest()[:16]
+    copy_ = folder / path.name
+    if not copy_.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{path.name}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, copy_)
+    return copy_
 
 
 # ----------------------------------------------------------------------------- restraints

@@ -506,6 +506,7 @@ def run_sweep(case: str | CaseText, grid: Mapping[str, Sequence], csv_path: str 
     points = grid_points(grid, segment)
     case = case if isinstance(case, CaseText) else CaseText.read(case)
     _validate(case, overrides, grid)
+    case = case.with_files(_mesh_files(case, overrides, grid))
     path = Path(csv_path)
     header = sweep_header(case, overrides, grid, rigid)
     order = {tuple(_cell(v) for v in p.values): p.index for p in points}
@@ -593,18 +594,38 @@ def run_sweep(case: str | CaseText, grid: Mapping[str, Sequence], csv_path: str 
     return path
 
 
+def _mesh_files(case: CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> list[str]:
+    """The mesh files the sweep's points may read: the case's, a fixed mesh.file and the
+    swept values of mesh.file."""
+    import tomllib
+
+    names = []
+    try:
+        f = tomllib.loads(case.text).get("mesh", {}).get("file")
+    except (tomllib.TOMLDecodeError, AttributeError, RecursionError):
+        f = None
+    names += [f] if isinstance(f, str) else []
+    for o in overrides:
+        k, _, v = o.partition("=")
+        if k.strip() == "mesh.file":
+            names.append(str(parse_value(v.strip())))
+    names += [str(v) for v in grid.get("mesh.file", [])]
+    return names
+
+
 def _header_path(csv_path: Path) -> Path:
     return csv_path.with_name(csv_path.name + ".sweep.json")
 
 
 def sweep_header(case: CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence], rigid: bool) -> dict:
-    """What makes a sweep's rows comparable: the case (source and a hash of its text), the
-    fixed overrides, the grid and the rigid flag. Stored next to the CSV as
+    """What makes a sweep's rows comparable: the case (source and a hash of its text, and
+    of the mesh files it ships), the fixed overrides, the grid and the rigid flag. Stored next to the CSV as
     ``<csv>.sweep.json`` (a side file keeps the CSV a plain table for any reader)."""
     import hashlib
 
     return {"membrane_wing_sweep": 1, "case": case.source,
             "case_sha256": hashlib.sha256(case.text.encode()).hexdigest(),
+            "files_sha256": {k: hashlib.sha256(v).hexdigest() for k, v in sorted(case.files.items())},
             "fixed": [" ".join(o.split()) for o in overrides],
             "grid": {k: [_cell(v) for v in vals] for k, vals in grid.items()}, "rigid": bool(rigid)}
 
@@ -620,14 +641,15 @@ def _check_header(path: Path, header: dict) -> None:
     except (OSError, ValueError) as exc:
         raise CaseError(f"--resume: {f} is unreadable ({_one_line(exc)}); use another --csv") from None
     # the case is compared by its text (the same file reached by another path is the same case)
-    what = {"case_sha256": "the case file's contents", "fixed": "the fixed --set overrides",
+    what = {"case_sha256": "the case file's contents", "files_sha256": "the mesh files' contents",
+            "fixed": "the fixed --set overrides",
             "grid": "the grid", "rigid": "--rigid"}
     for key, text in what.items():
         if old.get(key) != header[key]:
-            was = old.get(key) if key != "case_sha256" else "another text"
-            now = header[key] if key != "case_sha256" else "this text"
-            raise CaseError(f"--resume: {path} was written with {text} {was!r}, this sweep has {now!r}; resume "
-                            "with the same case and --set options, or use another --csv")
+            differs = (f"other {text[4:]}" if key.endswith("sha256") else
+                       f"{text} {old.get(key)!r}, this sweep has {header[key]!r}")
+            raise CaseError(f"--resume: {path} was written with {differs}; resume with the same case, mesh and "
+                            "--set options, or use another --csv")
 
 
 class _WarmStore:

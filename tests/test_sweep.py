@@ -446,3 +446,30 @@ def test_a_worker_that_keeps_dying_ends_with_one_line_and_the_rows_kept(tmp_path
             sweep._run_dask(sweep.CaseText.read(CASE), FAST, list(grid), [(pts, None)],
                             got.append, 1, None, task=dies_on_point_1)
     assert [r[0] for r in got] == [0] and got[0][1]["status"] == "converged"
+
+
+def test_mesh_files_travel_with_the_tasks_and_are_part_of_the_header(tmp_path, monkeypatch):
+    """A worker without the case's mesh file solves the shipped bytes; --resume refuses
+    a sweep whose mesh file changed since."""
+    meshio = pytest.importorskip("meshio")
+    from membrane_core.case import CaseText, build_mesh, load_case
+    from membrane_core.mesh import planform
+    from membrane_core.sweep import solve_point
+    m = planform([[0, 0, 0], [1, 0, 0], [1, 2, 0], [0, 2, 0]], [3, 4])
+    meshio.write(tmp_path / "w.vtu", meshio.Mesh(m.nodes, [("triangle", m.triangles)]))
+    case = tmp_path / "w.toml"
+    case.write_text('[mesh]\nfile = "w.vtu"\n[sets]\nte = { line = [[1, 0, 0], [1, 2, 0]] }\n'
+                    '[aero]\ntrailing_edge = "te"\nsymmetry = "y=0"\n')
+    out = run_sweep(str(case), {"flow.alpha_deg": [4.0]}, tmp_path / "m.csv", progress=False, rigid=True)
+    ref = rows(out)[0]
+    assert ref["status"] == "converged"
+    shipped = CaseText.read(str(case)).with_files(["w.vtu"])
+    (tmp_path / "w.vtu").rename(tmp_path / "gone.vtu")           # the "worker" has no such file
+    assert build_mesh(load_case(shipped)).n_elements == m.n_elements
+    point = grid_points({"flow.alpha_deg": [4.0]})[0]
+    _, row, _, _ = solve_point(shipped, [], ["flow.alpha_deg"], point, rigid=True)
+    assert row["status"] == "converged" and row["CL"] == ref["CL"]
+    m2 = planform([[0, 0, 0], [1, 0, 0], [1, 2, 0], [0, 2, 0]], [4, 4])
+    meshio.write(tmp_path / "w.vtu", meshio.Mesh(m2.nodes, [("triangle", m2.triangles)]))
+    with pytest.raises(CaseError, match="mesh files' contents"):
+        run_sweep(str(case), {"flow.alpha_deg": [4.0]}, out, resume=True, rigid=True)
