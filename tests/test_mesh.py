@@ -181,6 +181,11 @@ def test_mesh_file_errors_name_the_file_numbering(tmp_path):
     path = _write(meshio, tmp_path / "line.vtu", bad, [("triangle", np.vstack([STRIP_TRIS, [[3, 6, 5]]]))])
     with pytest.raises(MeshError, match=r"cell 4 \(node 3, node 6, node 5\) has zero area"):
         read_mesh(path)
+    nan = STRIP.copy()
+    nan[3, 1] = np.nan
+    path = _write(meshio, tmp_path / "nan.vtu", nan, [("triangle", STRIP_TRIS)])
+    with pytest.raises(MeshError, match=r"node 3 has a non-finite coordinate \[2.0, nan, 0.0\]"):
+        read_mesh(path)
     path = _write(meshio, tmp_path / "tet.vtu", STRIP[:4], [("tetra", np.array([[0, 1, 2, 3]]))])
     with pytest.raises(MeshError, match="tetra cells"):
         read_mesh(path)

@@ -422,6 +422,13 @@ def test_a_sweep_with_no_workers_ends_with_an_error_not_a_wait(tmp_path):
                       scheduler=str(sched_file), worker_timeout=2.0, progress=False)
         assert time.monotonic() - t0 < 30
         assert (tmp_path / "w.csv").read_text().startswith("flow.alpha_deg")   # the CSV is there to resume
+        # the command: one line, exit status 4
+        proc = subprocess.run([sys.executable, "-m", "membrane_core", "sweep", CASE, "--set", FAST[0], "--set",
+                               "flow.alpha_deg=4,6", "--csv", str(tmp_path / "c.csv"), "--scheduler", str(sched_file),
+                               "--worker-timeout", "1", "--no-progress"],
+                              env=ENV, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 4, proc.stderr
+        assert proc.stderr.count("\n") == 1 and "no dask worker for 1 s" in proc.stderr
     finally:
         _stop_group(p)
 
