@@ -45,8 +45,10 @@ def test_solve_rigid_json_has_the_contract_keys(capsys):
 
 
 def test_console_script_runs_as_a_module():
+    import os
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}   # this tree's package
     proc = subprocess.run([sys.executable, "-m", "membrane_core", "solve", "rectangular-wing", "--rigid",
-                           "--json", "-"], capture_output=True, text=True, timeout=120)
+                           "--json", "-"], capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["CL"] > 0
 
