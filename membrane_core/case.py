@@ -224,8 +224,10 @@ def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...
 
 
 # one membrane stiffness at a time: Ed (N/m), E with thickness, or the aeroelastic number
-_STIFFNESS_KEYS = {"Ed": ("E", "thickness", "aeroelastic_number"), "E": ("Ed", "aeroelastic_number"),
-                   "aeroelastic_number": ("Ed", "E", "thickness")}
+_STIFFNESS_KEYS = {"Ed": ("E", "thickness", "aeroelastic_number", "orthotropic"),
+                   "E": ("Ed", "aeroelastic_number", "orthotropic"),
+                   "aeroelastic_number": ("Ed", "E", "thickness", "orthotropic"),
+                   "orthotropic": ("Ed", "E", "aeroelastic_number", "nu")}
 
 
 def _replace_stiffness(data: dict, item: str) -> None:

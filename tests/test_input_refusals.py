@@ -243,3 +243,12 @@ def test_an_unreadable_vtu_is_one_line_not_meshio_exiting(tmp_path, capsys):
     text = '[mesh]\nfile = "w.vtu"\n[aero]\nreference_chord = 1.0\n'
     err = refused(["solve", case_file(tmp_path, text), "--rigid"], capsys)
     assert "w.vtu: meshio could not read it" in err
+
+
+def test_an_orthotropic_override_replaces_the_isotropic_stiffness():
+    """As for Ed/E/aeroelastic_number: a --set of one way of giving the stiffness replaces
+    the file's others (here Ed and nu), instead of being refused for giving two."""
+    case = load_case("mainsail", ["material.orthotropic={E1=2e6, E2=1e6, nu12=0.3, G12=4e5, units=\"N/m\"}"])
+    assert case.material.Ed is None and case.material.orthotropic["E1"] == 2e6
+    assert load_case("mainsail", ["material.orthotropic={E1=2e6, E2=1e6, nu12=0.3, G12=4e5, units=\"N/m\"}",
+                                  "material.Ed=1e6"]).material.orthotropic is None
