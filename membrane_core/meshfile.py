@@ -31,7 +31,7 @@ def read_mesh(path: str | Path) -> Mesh:
     """
     path = Path(path)
     if not path.is_file():
-        raise MeshError(f"{path}: mesh file not found")
+        raise MeshError(f"{path}: is a folder, not a mesh file" if path.is_dir() else f"{path}: mesh file not found")
     if path.suffix.lower() == ".obj":
         points, faces = _read_obj(path)
         kind, base = "OBJ", 1
