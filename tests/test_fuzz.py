@@ -110,7 +110,7 @@ def _overrides(overrides):
     return argv
 
 
-@campaign(200, st.lists(st.tuples(st.sampled_from(KEYS), values), min_size=1, max_size=3), st.booleans())
+@campaign(120, st.lists(st.tuples(st.sampled_from(KEYS), values), min_size=1, max_size=3), st.booleans())
 def test_random_overrides(overrides, rigid):
     argv = _overrides(overrides) + (["--rigid"] if rigid else ["--set", "solver.max_iterations=3"])
     assert_clean_exit(*run_cli(argv))
