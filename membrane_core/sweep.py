@@ -13,173 +13,44 @@ sweep ends the file is rewritten in grid order. ``resume=True`` keeps the rows a
 the CSV and solves the rest; a partly solved chain continues from the warm start saved
 after its last written point (``<csv>.warm/``, removed when the sweep completes), or is
 re-solved from its start when none was saved (only the missing rows are added).
+
+This module solves the points and runs the command; the grid is in sweep_grid.py, the
+CSV, header and warm-start files in sweep_store.py, the dask backend in sweep_dask.py and
+the VPP table in vpp_table.py (their public names are re-exported here).
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import itertools
 import json
 import math
 import os
 import sys
 import time
-import uuid
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from .case import CaseError, CaseText, build_mesh, load_case, parse_value
 from .mesh import MeshError
 from .structure import StructureError
+from .sweep_dask import WORKER_TIMEOUT, ClusterError, run_on_dask
+from .sweep_grid import MAX_POINTS, Point, grid_points, is_sweep_item, parse_grid
+from .sweep_store import (STATUS_COLUMNS, _cell, _check_header, _CsvSink, _header_path, _one_line, _WarmStore,
+                          flatten_result, read_csv, sweep_header)
+from .vpp_table import VPP_COLUMNS, check_vpp, write_vpp_table
 
 USER_ERRORS = (CaseError, MeshError, StructureError)
 #: exit status of a sweep cut short by its dask cluster (workers lost or never there); the
 #: rows solved so far are kept and --resume continues
 EXIT_CLUSTER_FAILED = 4
-#: seconds a dask sweep waits with no worker before it gives up (--worker-timeout)
-WORKER_TIMEOUT = 60.0
-
-
-class ClusterError(RuntimeError):
-    """The dask cluster stopped solving (workers died or left); one line."""
-MAX_POINTS = 1_000_000
-STATUS_COLUMNS = ("status", "reason")
 #: Newton iterations a point's predicted start gets before its solve starts afresh
 WARM_START_ITERATIONS = 20
-_AXES = ("x", "y", "z")
 
-__all__ = ["parse_grid", "run_sweep", "grid_points", "read_csv", "write_vpp_table", "main"]
-
-
-# ----------------------------------------------------------------------------- grid
-def _number(text: str, item: str) -> int | float:
-    t = text.strip()
-    try:
-        v = int(t)
-    except ValueError:
-        try:
-            v = float(t)
-        except ValueError:
-            raise CaseError(f"--set {item!r}: {t!r} is not a number") from None
-    if not math.isfinite(v):
-        raise CaseError(f"--set {item!r}: {t!r} is not a finite number")
-    return v
-
-
-def _range(item: str, text: str) -> list[int | float]:
-    parts = text.split(":")
-    if len(parts) != 3 or not all(p.strip() for p in parts):
-        raise CaseError(f"--set {item!r}: a range is START:STOP:STEP, e.g. flow.alpha_deg=0:10:2")
-    start, stop, step = (_number(p, item) for p in parts)
-    if step == 0:
-        raise CaseError(f"--set {item!r}: STEP must not be zero")
-    span = (stop - start) / step
-    if span < -1e-9:
-        raise CaseError(f"--set {item!r}: STEP {step} does not go from {start} towards {stop}")
-    if not span < MAX_POINTS:             # also a step so small that the count overflows
-        raise CaseError(f"--set {item!r}: {span:.3g} values is too many (at most {MAX_POINTS})")
-    n = int(math.floor(span + 1e-9)) + 1   # inclusive stop, with float tolerance
-    if n > MAX_POINTS:
-        raise CaseError(f"--set {item!r}: {n} values is too many (at most {MAX_POINTS})")
-    if all(isinstance(v, int) for v in (start, stop, step)):
-        return [start + i * step for i in range(n)]
-    # start + i * step (no accumulation), cleaned of representation noise: 0.1 * 3 -> 0.3
-    return [float(f"{start + i * step:.12g}") for i in range(n)]
-
-
-def parse_grid(items: Iterable[str]) -> dict[str, list]:
-    """Parse ``KEY=START:STOP:STEP`` (inclusive stop, float tolerance 1e-9 of a step) and
-    ``KEY=v1,v2,v3`` items into an ordered ``{dotted key: [values]}``. Integer bounds give
-    integers; list values are read like case-file values (numbers, booleans, strings).
-    Raises CaseError with a one-line message on bad input."""
-    grid: dict[str, list] = {}
-    for item in items:
-        if "=" not in item:
-            raise CaseError(f"--set {item!r}: expected KEY=START:STOP:STEP or KEY=v1,v2,...")
-        key, value = (s.strip() for s in item.split("=", 1))
-        if not key or not all(key.split(".")):
-            raise CaseError(f"--set {item!r}: bad key {key!r}")
-        if key in grid:
-            raise CaseError(f"--set {item!r}: {key} is swept twice")
-        if not value:
-            raise CaseError(f"--set {item!r}: no values")
-        if ":" in value:
-            values = _range(item, value)
-        else:
-            parts = [p.strip() for p in value.split(",")]
-            if parts and parts[-1] == "" and len(parts) > 1:
-                parts = parts[:-1]      # "KEY=5," is a one-value sweep
-            if not all(parts):
-                raise CaseError(f"--set {item!r}: empty value in the list")
-            values = []
-            for p in parts:
-                v = parse_value(p)
-                if isinstance(v, (list, dict)):
-                    raise CaseError(f"--set {item!r}: a swept value must be a scalar, got {p!r}")
-                if isinstance(v, float) and not math.isfinite(v):
-                    raise CaseError(f"--set {item!r}: {p!r} is not a finite number")
-                values.append(v)
-            if len(set(map(_cell, values))) != len(values):
-                raise CaseError(f"--set {item!r}: repeated value")
-        grid[key] = values
-    return grid
-
-
-def is_sweep_item(item: str) -> bool:
-    """True when a --set item sweeps (``K=a:b:c`` or ``K=a,b``); False for a fixed
-    ``K=VALUE`` override (lists like ``mesh.divisions=[6,10]`` and quoted strings are fixed)."""
-    if "=" not in item:
-        return False
-    value = item.split("=", 1)[1].strip()
-    if value.startswith(("[", "{", '"', "'")):
-        return False
-    return ":" in value or "," in value
-
-
-@dataclass(frozen=True)
-class Point:
-    index: int                    # position in grid order
-    values: tuple                 # one value per swept key
-    line: int                     # the warm-start chain it belongs to
-    start: bool                   # first point of its chain (cold start)
-
-
-def grid_points(grid: Mapping[str, Sequence], segment: int | None = None) -> list[Point]:
-    """The grid in order (last axis fastest), each point tagged with its warm-start chain."""
-    if not grid:
-        raise CaseError("sweep: give at least one --set KEY=START:STOP:STEP (or KEY=v1,v2,...)")
-    axes = [list(v) for v in grid.values()]
-    if any(not a for a in axes):
-        raise CaseError("sweep: an axis has no values")
-    total = math.prod(len(a) for a in axes)
-    if total > MAX_POINTS:
-        raise CaseError(f"sweep: {total} points is too many (at most {MAX_POINTS})")
-    n_last = len(axes[-1])
-    seg = n_last if not segment else max(1, int(segment))
-    out = []
-    for i, values in enumerate(itertools.product(*axes)):
-        k = i % n_last
-        out.append(Point(i, tuple(values), line=(i // n_last) * (-(-n_last // seg)) + k // seg, start=k % seg == 0))
-    return out
+__all__ = ["parse_grid", "run_sweep", "grid_points", "read_csv", "write_vpp_table", "main", "solve_point",
+           "ClusterError", "MAX_POINTS", "STATUS_COLUMNS", "VPP_COLUMNS", "WORKER_TIMEOUT", "Point",
+           "is_sweep_item", "flatten_result", "check_vpp", "sweep_header"]
 
 
 # ----------------------------------------------------------------------------- one point
-def _cell(v: Any) -> str:
-    """CSV text of a value: floats by repr (shortest round-trip), booleans lower case,
-    None / non-finite as an empty cell."""
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(float(v)) if math.isfinite(v) else ""
-    if isinstance(v, int):
-        return str(int(v))
-    return " ".join(str(v).split())
-
-
 def _override(key: str, value: Any) -> str:
     if isinstance(value, bool):
         return f"{key}={'true' if value else 'false'}"
@@ -190,39 +61,6 @@ def _override(key: str, value: Any) -> str:
 
 def _toml_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def flatten_result(data: Mapping[str, Any]) -> dict[str, str]:
-    """The scalars of a solve's JSON as CSV cells: vectors -> ``force.x`` ..., reactions ->
-    ``reaction.<group>.x`` ..., other tables -> ``<table>.<key>``; ``status`` and ``reason``
-    are left for the end of the row."""
-    out: dict[str, str] = {}
-    for key, v in data.items():
-        if key in STATUS_COLUMNS:
-            continue
-        if key == "warnings":
-            out[key] = _cell("; ".join(v or ()))
-        elif key == "reactions":
-            for group, f in (v or {}).items():
-                for ax, t in zip(_AXES, f or (None,) * 3):
-                    out[f"reaction.{group}.{ax}"] = _cell(t)
-        elif isinstance(v, dict):
-            for k, t in v.items():
-                out[f"{key}.{k}"] = _cell(t)
-        elif isinstance(v, (list, tuple)):
-            names = _AXES if len(v) == 3 else [str(i) for i in range(len(v))]
-            for ax, t in zip(names, v):
-                out[f"{key}.{ax}"] = _cell(t)
-        elif key in ("force", "moment") and v is None:
-            for ax in _AXES:
-                out[f"{key}.{ax}"] = ""
-        else:
-            out[key] = _cell(v)
-    return out
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[str], point: Point, prev=None,
@@ -321,87 +159,6 @@ def write_pvd(vtu_dir: Path, points: Sequence[Point], keys: Sequence[str]) -> Pa
     path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
                     + "\n".join(lines) + "\n  </Collection>\n</VTKFile>\n")
     return path
-
-
-# ----------------------------------------------------------------------------- CSV
-def _columns(keys: Sequence[str], rows: Iterable[Mapping[str, str]]) -> list[str]:
-    cols = list(keys)
-    seen = set(cols) | set(STATUS_COLUMNS)
-    for row in rows:
-        for k in row:
-            if k not in seen:
-                seen.add(k)
-                cols.append(k)
-    return cols + list(STATUS_COLUMNS)
-
-
-def _format_rows(columns: Sequence[str], rows: Iterable[Mapping[str, str]], header: bool) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    if header:
-        w.writerow(columns)
-    for row in rows:
-        w.writerow([row.get(c, "") for c in columns])
-    return buf.getvalue()
-
-
-def read_csv(path: str | os.PathLike) -> tuple[list[str], list[dict[str, str]]]:
-    """(columns, rows) of a sweep CSV; an incomplete last line (a killed writer) is dropped."""
-    text = Path(path).read_text()
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    if not text.strip():
-        return [], []
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = next(reader)
-        rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
-    except csv.Error as exc:
-        raise CaseError(f"--resume: {path} is not a sweep CSV ({exc})") from None
-    return header, rows
-
-
-class _CsvSink:
-    """Append rows to the CSV, flushing each; widens the header (rewriting the file) when
-    a row brings new columns."""
-
-    def __init__(self, path: Path, keys: Sequence[str], rows: list[dict[str, str]]):
-        self.path, self.keys, self.rows = path, list(keys), list(rows)
-        self.columns = _columns(self.keys, self.rows)
-        self._rewrite(self.rows)
-
-    def _rewrite(self, rows) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(_format_rows(self.columns, rows, header=True))
-        os.replace(tmp, self.path)
-        self.fh = open(self.path, "a", newline="")
-
-    def add(self, row: dict[str, str]) -> None:
-        self.rows.append(row)
-        if any(k not in self.columns for k in row):
-            self.fh.close()
-            self.columns = _columns(self.keys, self.rows)
-            self._rewrite(self.rows)
-        else:
-            self.fh.write(_format_rows(self.columns, [row], header=False))
-            self.fh.flush()
-
-    def finish(self, order: Mapping[tuple, int]) -> None:
-        """Rewrite the file in grid order (a row per point, the first if repeated)."""
-        self.fh.close()
-        best: dict[int, dict[str, str]] = {}
-        for row in self.rows:
-            i = order.get(tuple(row.get(k, "") for k in self.keys))
-            if i is not None and i not in best:
-                best[i] = row
-        rows = [best[i] for i in sorted(best)]
-        self.columns = _columns(self.keys, rows)
-        self._rewrite(rows)
-        self.fh.close()
-
-    def close(self) -> None:
-        if not self.fh.closed:
-            self.fh.close()
 
 
 # ----------------------------------------------------------------------------- progress
@@ -583,7 +340,8 @@ def run_sweep(case: str | CaseText, grid: Mapping[str, Sequence], csv_path: str 
                 print(f"membrane-wing: note: {len(todo)} warm-start chain(s) for {workers} workers, so "
                       f"{int(workers) - len(todo)} will idle; --segment K cuts the lines of the last axis "
                       f"into chains of K points (docs/sweep.md)", file=sys.stderr)
-            _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu, rigid, worker_timeout)
+            run_on_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu, rigid, worker_timeout,
+                        task=solve_point)
         sink.finish(order)
         warm_store.clear()
         if vtu_path is not None:
@@ -613,86 +371,6 @@ def _mesh_files(case: CaseText, overrides: Sequence[str], grid: Mapping[str, Seq
     return names
 
 
-def _header_path(csv_path: Path) -> Path:
-    return csv_path.with_name(csv_path.name + ".sweep.json")
-
-
-def sweep_header(case: CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence], rigid: bool) -> dict:
-    """What makes a sweep's rows comparable: the case (source and a hash of its text, and
-    of the mesh files it ships), the fixed overrides, the grid and the rigid flag. Stored next to the CSV as
-    ``<csv>.sweep.json`` (a side file keeps the CSV a plain table for any reader)."""
-    import hashlib
-
-    return {"membrane_wing_sweep": 1, "case": case.source,
-            "case_sha256": hashlib.sha256(case.text.encode()).hexdigest(),
-            "files_sha256": {k: hashlib.sha256(v).hexdigest() for k, v in sorted(case.files.items())},
-            "fixed": [" ".join(o.split()) for o in overrides],
-            "grid": {k: [_cell(v) for v in vals] for k, vals in grid.items()}, "rigid": bool(rigid)}
-
-
-def _check_header(path: Path, header: dict) -> None:
-    """--resume only onto the rows of the same sweep."""
-    f = _header_path(path)
-    try:
-        old = json.loads(f.read_text())
-    except FileNotFoundError:
-        raise CaseError(f"--resume: {path} has no {f.name} (the sweep's case, fixed --set and grid), so its rows "
-                        "cannot be checked against this sweep; use another --csv") from None
-    except (OSError, ValueError) as exc:
-        raise CaseError(f"--resume: {f} is unreadable ({_one_line(exc)}); use another --csv") from None
-    # the case is compared by its text (the same file reached by another path is the same case)
-    what = {"case_sha256": "the case file's contents", "files_sha256": "the mesh files' contents",
-            "fixed": "the fixed --set overrides",
-            "grid": "the grid", "rigid": "--rigid"}
-    for key, text in what.items():
-        if old.get(key) != header[key]:
-            differs = (f"other {text[4:]}" if key.endswith("sha256") else
-                       f"{text} {old.get(key)!r}, this sweep has {header[key]!r}")
-            raise CaseError(f"--resume: {path} was written with {differs}; resume with the same case, mesh and "
-                            "--set options, or use another --csv")
-
-
-class _WarmStore:
-    """The warm start after the last written point of each chain, next to the CSV
-    (``<csv>.warm/<chain>.npz``), so that --resume continues a chain where it stopped with
-    the very same starting shape. Removed when the sweep completes."""
-
-    def __init__(self, csv_path: Path):
-        self.dir = csv_path.with_name(csv_path.name + ".warm")
-
-    def save(self, line: int, index: int, warm) -> None:
-        import numpy as np
-
-        self.dir.mkdir(exist_ok=True)
-        tmp = self.dir / f"{line}.tmp.npz"
-        warm = tuple(warm or ())
-        np.savez(tmp, index=np.int64(index),
-                 values=np.array([json.dumps(v) for v, _ in warm], dtype=str),
-                 shapes=np.array([np.asarray(x, dtype=float) for _, x in warm]) if warm else np.zeros((0, 0, 3)))
-        os.replace(tmp, self.dir / f"{line}.npz")
-
-    def load(self, line: int):
-        import numpy as np
-
-        f = self.dir / f"{line}.npz"
-        try:
-            with np.load(f) as z:
-                warm = tuple((json.loads(str(v)), x.copy()) for v, x in zip(z["values"], z["shapes"]))
-                return int(z["index"]), None, warm
-        except (OSError, KeyError, ValueError):
-            return None
-
-    def clear(self) -> None:
-        if self.dir.is_dir():
-            for f in self.dir.iterdir():
-                if f.suffix == ".npz":
-                    f.unlink()
-            try:
-                self.dir.rmdir()
-            except OSError:
-                pass
-
-
 def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore, line_of,
                vtu_dir: Path | None) -> Callable:
     def emit(result) -> None:
@@ -707,149 +385,6 @@ def _make_emit(sink: _CsvSink, done: set, bar: _Progress, warm_store: _WarmStore
             bar.step(row)
         warm_store.save(line_of[index], index, warm)
     return emit
-
-
-def _run_dask(case, overrides, keys, todo, emit, workers, scheduler, want_vtu=False, rigid=False,
-              worker_timeout: float = WORKER_TIMEOUT, task: Callable = None) -> None:
-    """Solve the chains on dask: ``task`` (default solve_point) per point, each depending
-    on the previous point of its chain; results go to ``emit`` as they complete."""
-    task = task or solve_point
-    try:
-        from distributed import Client, LocalCluster, wait
-        from distributed.client import FutureCancelledError
-        from distributed.scheduler import KilledWorker
-    except ImportError:
-        raise CaseError("--workers/--scheduler need dask.distributed: pip install 'membrane-wing[dist]'") from None
-    import logging
-
-    cluster = None
-    try:
-        if workers is not None:
-            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
-            client = Client(cluster)
-        else:
-            try:
-                if os.path.isfile(scheduler):
-                    client = Client(scheduler_file=scheduler, timeout="20s")
-                else:
-                    client = Client(scheduler, timeout="20s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise CaseError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
-    except BaseException:
-        if cluster is not None:
-            cluster.close()
-        raise
-    futures = []
-    token = uuid.uuid4().hex[:12]
-    where = f"--scheduler {scheduler}" if scheduler else f"the local cluster of {workers} workers"
-    try:
-        for chain, prev in todo:
-            for p in chain:
-                prev = client.submit(task, case, list(overrides), keys, p, prev, want_vtu, rigid, pure=False,
-                                     key=f"membrane-sweep-{token}-{p.index}")
-                futures.append(prev)
-        index_of = {f.key: int(f.key.rsplit("-", 1)[1]) for f in futures}
-        pending = set(futures)
-        idle_since = None
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done = set()
-            for fut in sorted(done, key=lambda f: index_of[f.key]):
-                try:
-                    emit(fut.result())
-                except KilledWorker as exc:
-                    raise ClusterError(f"{where}: a worker died while solving grid point {index_of[fut.key]}, "
-                                       f"and dask gave up after its retries ({_one_line(exc)}); out of memory? the "
-                                       "rows solved so far are kept: continue with --resume") from None
-                except (FutureCancelledError, OSError) as exc:
-                    raise ClusterError(f"{where}: lost grid point {index_of[fut.key]} ({type(exc).__name__}: "
-                                       f"{_one_line(exc)}); the rows solved so far are kept: continue with "
-                                       "--resume") from None
-                fut.release()
-            if done:
-                idle_since = None
-                continue
-            try:
-                n_workers = len(client.scheduler_info().get("workers", {}))
-            except (OSError, TimeoutError) as exc:
-                raise ClusterError(f"{where}: lost the scheduler ({type(exc).__name__}: {_one_line(exc)}), with "
-                                   f"{len(pending)} points still to solve; continue with --resume") from None
-            if n_workers:
-                idle_since = None
-            elif idle_since is None:
-                idle_since = time.monotonic()
-            elif time.monotonic() - idle_since > worker_timeout:
-                raise ClusterError(f"{where}: no dask worker for {worker_timeout:g} s, with {len(pending)} points "
-                                   "still to solve; start workers (dask worker ADDRESS) and continue with --resume, "
-                                   "or raise --worker-timeout")
-    finally:  # closing the client releases (and so cancels) the tasks still pending
-        futures.clear()
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-# ----------------------------------------------------------------------------- VPP table
-VPP_COLUMNS = ("aws", "heel_deg", "awa_deg", "CL", "CD", "CX", "CY", "CH", "ce_height", "heel_arm",
-               "reference_area", "dynamic_pressure", "status")
-
-
-def check_vpp(case: str | CaseText, overrides: Sequence[str], grid: Mapping[str, Sequence]) -> None:
-    c = load_case(case, list(overrides))
-    if c.frame != "boat":
-        raise CaseError(f"--vpp needs a boat-frame case; {c.source} has frame = {c.frame!r}")
-    if c.flow.tws is not None:
-        raise CaseError("--vpp tabulates apparent wind: the case must give flow.aws/awa_deg, not tws/twa_deg")
-    if "flow.awa_deg" not in grid:
-        raise CaseError("--vpp needs a sweep of the apparent wind angle: --set flow.awa_deg=START:STOP:STEP")
-
-
-def write_vpp_table(csv_path, vpp_path, case: str | CaseText, overrides: Sequence[str] = (),
-                    keys: Sequence[str] = ()) -> Path:
-    """Write the sail-force table (docs/sweep.md) from a finished boat-frame sweep CSV."""
-    import numpy as np
-
-    from .flow import heel_rotation
-
-    _, rows = read_csv(csv_path)
-    base = load_case(case, list(overrides))
-    out = []
-    for row in rows:
-        items = list(overrides) + [f"{k}={row[k]}" for k in keys if k in row]
-        try:
-            flow = load_case(case, items).flow
-        except CaseError:
-            flow = base.flow
-        num = {}
-        for k in ("CL", "CDi", "drive", "side", "heel_moment", "ce_height", "reference_area", "dynamic_pressure",
-                  "force.y", "force.z"):
-            v = row.get(k, "")
-            num[k] = float(v) if v not in ("", None) else float("nan")
-        qa = num["dynamic_pressure"] * num["reference_area"]
-        h = float(flow.heel_deg or 0.0)
-        n = heel_rotation(h) @ np.array([0.0, 1.0, 0.0])
-        f_heel = num["force.y"] * n[1] + num["force.z"] * n[2]
-        ok = math.isfinite(f_heel) and abs(f_heel) > 1e-12
-        out.append({
-            "aws": _cell(float(flow.aws)), "heel_deg": _cell(h), "awa_deg": _cell(float(flow.awa_deg or 0.0)),
-            "CL": _cell(num["CL"]), "CD": _cell(num["CDi"]),
-            "CX": _cell(num["drive"] / qa), "CY": _cell(num["side"] / qa), "CH": _cell(f_heel / qa),
-            "ce_height": _cell(num["ce_height"]),
-            "heel_arm": _cell(num["heel_moment"] / f_heel if ok else float("nan")),
-            "reference_area": _cell(num["reference_area"]), "dynamic_pressure": _cell(num["dynamic_pressure"]),
-            "status": row.get("status", ""),
-            "_sort": (float(flow.aws), h, float(flow.awa_deg or 0.0)),
-        })
-    out.sort(key=lambda r: r["_sort"])
-    path = Path(vpp_path)
-    try:
-        path.write_text(_format_rows(VPP_COLUMNS, out, header=True))
-    except OSError as exc:
-        raise CaseError(f"--vpp {path}: cannot write it ({exc.strerror or exc})") from None
-    return path
 
 
 # ----------------------------------------------------------------------------- command

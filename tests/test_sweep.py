@@ -438,7 +438,7 @@ def test_a_worker_that_keeps_dying_ends_with_one_line_and_the_rows_kept(tmp_path
     here, 3 by default) the sweep stops with ClusterError and point 0's row stays."""
     import dask
 
-    from membrane_core import sweep
+    from membrane_core import sweep, sweep_dask
 
     def dies_on_point_1(case, overrides, keys, point, prev=None, vtu=False, rigid=False):
         if point.index == 1:
@@ -450,8 +450,8 @@ def test_a_worker_that_keeps_dying_ends_with_one_line_and_the_rows_kept(tmp_path
     got = []
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with pytest.raises(sweep.ClusterError, match="a worker died while solving grid point 1"):
-            sweep._run_dask(sweep.CaseText.read(CASE), FAST, list(grid), [(pts, None)],
-                            got.append, 1, None, task=dies_on_point_1)
+            sweep_dask.run_on_dask(sweep.CaseText.read(CASE), FAST, list(grid), [(pts, None)],
+                                   got.append, 1, None, task=dies_on_point_1)
     assert [r[0] for r in got] == [0] and got[0][1]["status"] == "converged"
 
 
