@@ -8,8 +8,9 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -159,6 +160,7 @@ class Case:
     source: str = "<case>"
     base_dir: Path = field(default_factory=Path.cwd)
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    files: Mapping[str, bytes] = field(default_factory=dict, repr=False)   # shipped mesh files (CaseText)
 
 
 # ----------------------------------------------------------------------------- loading
@@ -182,11 +184,25 @@ class CaseText:
     text: str
     source: str
     base_dir: Path
+    files: Mapping[str, bytes] = field(default_factory=dict, repr=False)
 
     @classmethod
     def read(cls, case: str | Path) -> "CaseText":
         """A case file (its folder made absolute) or a built-in case name."""
         return cls(*_read(case))
+
+    def with_files(self, names) -> "CaseText":
+        """This text plus the bytes of the named files (mesh files, relative to base_dir or
+        absolute) that exist here: a worker without them solves these bytes."""
+        files = dict(self.files)
+        for name in names:
+            p = Path(name) if Path(name).is_absolute() else self.base_dir / name
+            if str(name) not in files and p.is_file():
+                try:
+                    files[str(name)] = p.read_bytes()
+                except OSError:
+                    pass       # build_mesh reports it where the file is needed
+        return CaseText(self.text, self.source, self.base_dir, files)
 
 
 def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...] = ()) -> Case:
@@ -204,12 +220,15 @@ def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...
     for item in overrides:
         apply_override(data, item, source)
         _replace_stiffness(data, item)
-    return parse_case(data, source=source, base_dir=base)
+    case_ = parse_case(data, source=source, base_dir=base)
+    return replace(case_, files=case.files) if isinstance(case, CaseText) and case.files else case_
 
 
 # one membrane stiffness at a time: Ed (N/m), E with thickness, or the aeroelastic number
-_STIFFNESS_KEYS = {"Ed": ("E", "thickness", "aeroelastic_number"), "E": ("Ed", "aeroelastic_number"),
-                   "aeroelastic_number": ("Ed", "E", "thickness")}
+_STIFFNESS_KEYS = {"Ed": ("E", "thickness", "aeroelastic_number", "orthotropic"),
+                   "E": ("Ed", "aeroelastic_number", "orthotropic"),
+                   "aeroelastic_number": ("Ed", "E", "thickness", "orthotropic"),
+                   "orthotropic": ("Ed", "E", "aeroelastic_number", "nu")}
 
 
 def _replace_stiffness(data: dict, item: str) -> None:
@@ -563,6 +582,7 @@ def build_mesh(case: Case):
     """The case's mesh with its named sets (generator sets, then [sets] in file order).
     Refuses (CaseError) a mesh whose solve would not fit the memory limit, before
     generating it, and restraints that contradict each other at a node."""
+    from .memory import check_memory, estimated_elements
     from .mesh import MeshError, planform, read_mesh
     from .selectors import select
 
@@ -570,7 +590,7 @@ def build_mesh(case: Case):
     try:
         if ms.file is not None:
             path = ms.file if ms.file.is_absolute() else case.base_dir / ms.file
-            mesh = read_mesh(path)
+            mesh = read_mesh(_shipped(case, path))
         else:
             check_memory(case, estimated_elements(ms))
             mesh = planform(ms.corners, ms.divisions, grading=ms.grading, span_grading=ms.span_grading,
@@ -586,65 +606,29 @@ def build_mesh(case: Case):
     return mesh
 
 
-# ----------------------------------------------------------------------------- memory guard
-#: bytes of a solve: a fixed part (interpreter, numba, meshio) plus dense element-by-element
-#: matrices (influence coefficients and their shape derivatives, the coupled tangent);
-#: measured peak RSS: 370 MB for a 1600-element coupled solve, 420 MB for a rigid
-#: 3200-element one, so 80 B per element pair is an upper estimate
-MEMORY_BASE_BYTES = 250e6
-MEMORY_BYTES_PER_ELEMENT_PAIR = 80.0
-
-
-def estimated_elements(ms: MeshSpec) -> int:
-    """Element count of a generated planform from its divisions, without generating it:
-    N x M x (1 + tip chord / root chord) for the uniform layout, 2 N M for structured."""
-    div = list(ms.divisions) * (2 if len(ms.divisions) == 1 else 1)
-    n, m = int(div[0]), int(div[1])
-    c = np.asarray(ms.corners, float)
-    if c.shape == (3, 3) or ms.layout == "structured":
-        taper = 0.0 if c.shape == (3, 3) else 1.0
-    else:
-        root, tip = np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[3])
-        taper = float(tip / root) if root > 0 and np.isfinite(tip / root) else 1.0
-    return int(n * m * (1.0 + min(taper, 1e6)))
-
-
-def estimated_memory(n_elements: int) -> float:
-    """Peak memory (bytes) of a solve on n_elements triangles (upper estimate)."""
-    return MEMORY_BASE_BYTES + MEMORY_BYTES_PER_ELEMENT_PAIR * float(n_elements) ** 2
-
-
-def memory_limit(case: Case) -> tuple[float, str]:
-    """(limit in bytes, where it comes from): [solver] memory_limit_gb, else the
-    MEMBRANE_WING_MEMORY_LIMIT_GB environment variable, else 75 % of the physical memory."""
-    import os
-
-    if case.solver.memory_limit_gb is not None:
-        return case.solver.memory_limit_gb * 1e9, "[solver] memory_limit_gb"
-    env = os.environ.get("MEMBRANE_WING_MEMORY_LIMIT_GB")
-    if env:
-        try:
-            v = float(env)
-        except ValueError:
-            v = float("nan")
-        if not (math.isfinite(v) and v > 0):
-            raise CaseError(f"MEMBRANE_WING_MEMORY_LIMIT_GB = {env!r} is not a positive number of GB")
-        return v * 1e9, "MEMBRANE_WING_MEMORY_LIMIT_GB"
+def _shipped(case: Case, path: Path) -> Path:
+    """The mesh file to read: `path` itself, unless the case came with the file's bytes
+    (a sweep task) and this machine has another file there or none; then a private copy
+    of the shipped bytes, in a cache folder named by their hash."""
+    data = case.files.get(str(case.mesh.file))
+    if data is None:
+        return path
     try:
-        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        total = 16e9
-    return 0.75 * total, "75 % of this machine's memory"
+        if path.is_file() and path.read_bytes() == data:
+            return path
+    except OSError:
+        pass
+    import hashlib
+    import tempfile
 
-
-def check_memory(case: Case, n_elements: int) -> None:
-    need = estimated_memory(n_elements)
-    limit, origin = memory_limit(case)
-    if need > limit:
-        raise CaseError(f"{case.source}: the mesh has about {n_elements} elements, and a solve needs about "
-                        f"{need / 1e9:.3g} GB (dense {n_elements} x {n_elements} matrices), more than the "
-                        f"{limit / 1e9:.3g} GB limit ({origin}); use fewer divisions or raise "
-                        "[solver] memory_limit_gb")
+    folder = Path(tempfile.gettempdir()) / "membrane-wing-files" / hashlib.sha256(data).hexdigest()[:16]
+    copy_ = folder / path.name
+    if not copy_.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{path.name}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, copy_)
+    return copy_
 
 
 # ----------------------------------------------------------------------------- restraints

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
 import pytest
 
 from membrane_core.case import CaseError, load_case
@@ -163,7 +162,7 @@ def test_a_mesh_too_big_for_memory_is_refused_before_it_is_built(capsys):
 
 def test_the_memory_estimate_bounds_a_measured_solve():
     """Estimated peak memory vs a measured 3200-element rigid solve (420 MB peak RSS, docs/results.md)."""
-    from membrane_core.case import estimated_elements, estimated_memory
+    from membrane_core.memory import estimated_elements, estimated_memory
     case = load_case("rectangular-wing", ["mesh.divisions=[40, 40]"])
     assert estimated_elements(case.mesh) == 3200
     assert 420e6 < estimated_memory(3200) < 3 * 420e6
@@ -243,3 +242,12 @@ def test_an_unreadable_vtu_is_one_line_not_meshio_exiting(tmp_path, capsys):
     text = '[mesh]\nfile = "w.vtu"\n[aero]\nreference_chord = 1.0\n'
     err = refused(["solve", case_file(tmp_path, text), "--rigid"], capsys)
     assert "w.vtu: meshio could not read it" in err
+
+
+def test_an_orthotropic_override_replaces_the_isotropic_stiffness():
+    """As for Ed/E/aeroelastic_number: a --set of one way of giving the stiffness replaces
+    the file's others (here Ed and nu), instead of being refused for giving two."""
+    case = load_case("mainsail", ["material.orthotropic={E1=2e6, E2=1e6, nu12=0.3, G12=4e5, units=\"N/m\"}"])
+    assert case.material.Ed is None and case.material.orthotropic["E1"] == 2e6
+    assert load_case("mainsail", ["material.orthotropic={E1=2e6, E2=1e6, nu12=0.3, G12=4e5, units=\"N/m\"}",
+                                  "material.Ed=1e6"]).material.orthotropic is None
