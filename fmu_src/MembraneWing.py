@@ -1,6 +1,6 @@
 """MembraneWing solver worker: the Python side of MembraneWing.fmu.
 
-The FMU's native FMI layer (native/fmi2_membrane_wing.c, binaries/linux64/MembraneWing.so)
+The FMU's native FMI layer (native/, binaries/linux64/MembraneWing.so)
 starts this script once per instance, in a process of its own:
 
     <python> MembraneWing.py <resources folder>      protocol on file descriptor 3

@@ -1,7 +1,7 @@
 """Build and validate MembraneWing.fmu (FMI 2.0 co-simulation, linux64).
 
 The FMU holds:
-  binaries/linux64/MembraneWing.so  the native FMI layer (native/fmi2_membrane_wing.c),
+  binaries/linux64/MembraneWing.so  the native FMI layer (native/, see fmi2_layer.h),
                                     compiled here with the system C compiler; it runs the
                                     solver in a worker process per instance;
   resources/MembraneWing.py         that worker (fmu_src/MembraneWing.py), with a copy of
@@ -33,7 +33,8 @@ from .case import CaseError, load_case
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKER = ROOT / "fmu_src" / "MembraneWing.py"
-NATIVE = ROOT / "native" / "fmi2_membrane_wing.c"
+NATIVE = ROOT / "native"
+LAYER_SOURCES = ("fmi2_membrane_wing.c", "fmu_state.c", "worker.c", "text.c")   # + fmi2_layer.h
 MODEL = "MembraneWing"
 DESCRIPTION = ("Quasi-static aeroelastic membrane wing (triangular vortex lattice + nonlinear membrane FE, "
                "Jackson & Christie 1987): each communication point is the equilibrium for the current inputs")
@@ -116,7 +117,7 @@ def _c_string(text: str) -> str:
 
 
 def compile_layer(guid: str, python: str, output: Path) -> None:
-    """Compile native/fmi2_membrane_wing.c into `output` with the system C compiler."""
+    """Compile the native layer (native/*.c but the test host) into `output` with the system C compiler."""
     cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if not cc:
         raise BuildError("building the FMU needs a C compiler (gcc or cc on PATH, or CC=...): apt-get install gcc")
@@ -125,10 +126,11 @@ def compile_layer(guid: str, python: str, output: Path) -> None:
             "/* written by membrane_core/fmu_build.py */\n"
             f"#define MW_GUID {_c_string(guid)}\n#define MW_PYTHON {_c_string(python)}\n")
         cmd = [cc, "-std=c11", "-D_GNU_SOURCE", "-O2", "-g", "-Wall", "-Wextra", "-fPIC", "-shared",
-               "-fvisibility=hidden", "-I", tmp, "-o", str(output), str(NATIVE), "-ldl"]
+               "-fvisibility=hidden", "-I", tmp, "-I", str(NATIVE), "-o", str(output),
+               *[str(NATIVE / f) for f in LAYER_SOURCES], "-ldl"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise BuildError(f"compiling {NATIVE.name} failed ({' '.join(cmd[:1])}): {proc.stderr.strip()[-2000:]}")
+        raise BuildError(f"compiling the native layer in {NATIVE} failed ({cmd[0]}): {proc.stderr.strip()[-2000:]}")
 
 
 def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") -> Path:
@@ -137,7 +139,7 @@ def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") 
         from fmpy.validation import validate_fmu
     except ImportError as exc:
         raise BuildError(f"validating the FMU needs fmpy: pip install -e '.[fmu]' ({exc})") from None
-    for src in (WORKER, NATIVE):
+    for src in (WORKER, *[NATIVE / f for f in LAYER_SOURCES]):
         if not src.is_file():
             raise BuildError(f"{src} is missing: build the FMU from a checkout of the repository")
     from .fmi import variables_for

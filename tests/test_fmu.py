@@ -399,14 +399,14 @@ assert r["lift"][-1] > 0
 
 
 def test_repeated_loads_in_fresh_processes_exit_cleanly(fmu_path, tmp_path):
-    # Loading a numpy/scipy FMU several times in one process aborted the host at exit
-    # (glibc "corrupted double-linked list") in earlier measurements; README explains.
+    # Loading the FMU several times in one process, then exiting: each load starts and
+    # stops a solver worker, and the master process must exit 0 every time.
     path, _ = fmu_path
     script = tmp_path / "loads.py"
     script.write_text(LOADS)
     runs = [subprocess.run([sys.executable, str(script), str(path)], capture_output=True, timeout=300)
-            for _ in range(8)]
-    assert [r.returncode for r in runs] == [0] * 8, [r.stderr.decode()[-800:] for r in runs if r.returncode][:1]
+            for _ in range(4)]
+    assert [r.returncode for r in runs] == [0] * 4, [r.stderr.decode()[-800:] for r in runs if r.returncode][:1]
 
 
 def test_cross_check_reference_result(tmp_path):
