@@ -116,9 +116,14 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def c_compiler() -> str | None:
+    """The C compiler the build uses: $CC, else gcc or cc on PATH; None when there is none."""
+    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
 def compile_layer(guid: str, python: str, output: Path) -> None:
     """Compile the native layer (native/*.c but the test host) into `output` with the system C compiler."""
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    cc = c_compiler()
     if not cc:
         raise BuildError("building the FMU needs a C compiler (gcc or cc on PATH, or CC=...): apt-get install gcc")
     with tempfile.TemporaryDirectory(prefix="membrane_wing_cc_") as tmp:

@@ -16,12 +16,16 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from membrane_core.fmu_build import build  # noqa: E402
+from membrane_core.fmu_build import build, c_compiler  # noqa: E402
+
+if c_compiler() is None:
+    pytest.skip("building MembraneWing.fmu needs a C compiler (gcc or cc on PATH, or CC=...)",
+                allow_module_level=True)
 
 ROOT = Path(__file__).parents[1]
 HOST = ROOT / "native" / "fmi2_test_host.c"
 SMALL = (ROOT / "membrane_core" / "cases" / "mainsail.toml").read_text().replace("divisions = [10]", "divisions = [6]")
-CC = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+CC = c_compiler()
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +39,6 @@ def fmu(tmp_path_factory):
 @pytest.fixture(scope="module")
 def host(fmu, tmp_path_factory):
     """(command prefix, environment) of the C master for the unzipped FMU."""
-    if not CC:
-        pytest.skip("no C compiler (gcc or cc) on PATH: the C master cannot be compiled")
     d = tmp_path_factory.mktemp("host")
     exe = d / "fmi2_test_host"
     subprocess.run([CC, "-std=c11", "-D_GNU_SOURCE", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST),

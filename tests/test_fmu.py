@@ -22,7 +22,11 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from membrane_core import cosim  # noqa: E402
 from membrane_core.case import load_case  # noqa: E402
-from membrane_core.fmu_build import build  # noqa: E402
+from membrane_core.fmu_build import build, c_compiler  # noqa: E402
+
+if c_compiler() is None:
+    pytest.skip("building MembraneWing.fmu needs a C compiler (gcc or cc on PATH, or CC=...)",
+                allow_module_level=True)
 
 MAINSAIL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text()
 SMALL = MAINSAIL.replace("divisions = [10]", "divisions = [6]")

@@ -12,6 +12,12 @@ pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 pytest.importorskip("libcosimpy")
 
+from membrane_core.fmu_build import c_compiler  # noqa: E402
+
+if c_compiler() is None:
+    pytest.skip("building MembraneWing.fmu needs a C compiler (gcc or cc on PATH, or CC=...)",
+                allow_module_level=True)
+
 EXAMPLE = Path(__file__).parents[1] / "examples" / "vpp_cosim"
 MAINSAIL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text()
 SMALL = MAINSAIL.replace("divisions = [10]", "divisions = [6]")
