@@ -263,10 +263,12 @@ def _advance(model: FmuModel, cold: bool) -> Outcome:
         return _not_solved(model, problem, cold, iterations=int(result.iterations))
     model.x, model.last_inputs = result.nodes, solved_inputs
     model.values.update(values)
-    stable = getattr(result, "stable", None)
-    model.values.update(converged=True, iterations=int(result.iterations),
-                        stable=True if stable is None else bool(stable))
+    stable = getattr(result, "stable", None)   # None: the solver does not tell
+    model.values.update(converged=True, iterations=int(result.iterations), stable=stable is not False)
     model.step_index += 1
+    if stable is False:
+        return Outcome("warning", (("warning", f"inputs {_describe(inputs)}: the equilibrium is unstable (a luffing "
+                                               "sail); outputs are of that shape, stable = false"),))
     return Outcome("ok")
 
 

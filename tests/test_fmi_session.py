@@ -1,0 +1,62 @@
+"""membrane_core.fmi, the session the FMU's solver worker runs, called directly: outcomes
+that the FMU tests cannot provoke on demand."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from membrane_core import cosim, fmi
+
+SMALL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text() \
+    .replace("divisions = [10]", "divisions = [6]")
+
+
+@pytest.fixture()
+def model(tmp_path):
+    (tmp_path / fmi.CASE_FILE).write_text(SMALL)
+    m = fmi.load_model(tmp_path)
+    assert fmi.initialise(m).status == "ok"
+    return m
+
+
+class Unstable:
+    """A converged result that its solver calls unstable (Result.stable = False)."""
+
+    def __init__(self, result):
+        self._result = result
+        self.stable = False
+
+    def __getattr__(self, name):
+        return getattr(self._result, name)
+
+
+def test_an_unstable_equilibrium_is_a_warning_with_stable_false(model, monkeypatch):
+    solve = cosim.equilibrium
+    monkeypatch.setattr(cosim, "equilibrium", lambda *a, **k: Unstable(solve(*a, **k)))
+    model.values["AWA"] = 36.0
+    outcome = fmi.step(model)
+    assert outcome.status == "warning" and "unstable" in outcome.messages[0][1]
+    assert model.values["converged"] and model.values["stable"] is False
+    monkeypatch.setattr(cosim, "equilibrium", solve)
+    model.values["AWA"] = 37.0
+    assert fmi.step(model).status == "ok" and model.values["stable"] is True
+
+
+def test_a_restored_state_must_fit_the_mesh(model):
+    state = fmi.save_state(model)
+    state["x"] = state["x"][:-1]
+    with pytest.raises(ValueError, match="mesh needs"):
+        fmi.restore_state(model, state)
+    with pytest.raises(ValueError, match="lacks"):
+        fmi.restore_state(model, {"x": None})
+
+
+def test_inputs_out_of_range_name_the_input():
+    # the same limits the FMU declares (README, "MembraneWing.fmu")
+    ok = cosim.Inputs(AWS=8.0, AWA=35.0)
+    assert cosim.check_inputs(ok) is None
+    for inputs, word in ((cosim.Inputs(AWS=8.0, AWA=180.5), "AWA = 180.5"), (cosim.Inputs(AWS=0.0, AWA=35.0), "AWS = 0"),
+                         (cosim.Inputs(AWS=8.0, AWA=35.0, heel=89.5), "heel = 89.5")):
+        assert word in cosim.check_inputs(inputs)
+    assert cosim.check_inputs(cosim.Inputs(AWS=8.0, AWA=-180.0, heel=-89.0)) is None
