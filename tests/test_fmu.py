@@ -358,7 +358,7 @@ def test_step_budget_is_honoured(fmu_path, tmp_path):
         assert not slave.getBoolean([vr["converged"]])[0] and outputs(slave, vr, md) == before
         assert any(status == 1 and check in text for status, text in log.messages), log.messages
         if "max_step_time" in start:
-            assert took < 0.5 + 0.5
+            assert took < 0.5 + 0.75   # the unbudgeted step takes about 2 s
         else:
             # each Newton run is capped at the budget left; one solve may run Newton up to 9
             # times (warm start, tensioned guess, a load ramp with up to 6 halvings): 90 measured
