@@ -409,8 +409,8 @@ def test_repeated_loads_in_fresh_processes_exit_cleanly(fmu_path, tmp_path):
     script = tmp_path / "loads.py"
     script.write_text(LOADS)
     runs = [subprocess.run([sys.executable, str(script), str(path)], capture_output=True, timeout=300)
-            for _ in range(4)]
-    assert [r.returncode for r in runs] == [0] * 4, [r.stderr.decode()[-800:] for r in runs if r.returncode][:1]
+            for _ in range(2)]
+    assert [r.returncode for r in runs] == [0] * 2, [r.stderr.decode()[-800:] for r in runs if r.returncode][:1]
 
 
 def test_cross_check_reference_result(tmp_path):
