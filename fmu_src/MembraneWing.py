@@ -142,7 +142,10 @@ def main() -> int:
     resources = sys.argv[1] if len(sys.argv) > 1 else HERE
     # the protocol has file descriptor 3 to itself: anything printed goes to stderr
     reader, writer = os.fdopen(3, "rb"), os.fdopen(os.dup(3), "wb")
-    os.dup2(2, 1)
+    try:
+        os.dup2(2, 1)
+    except OSError:   # the master closed its stderr: stray output goes nowhere
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
     sys.path.insert(0, resources)   # the membrane_core bundled with the FMU, before any installed copy
     try:
         worker = Worker(reader, writer, resources)

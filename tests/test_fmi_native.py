@@ -80,6 +80,16 @@ def test_c_master_runs_20_times(host):
     assert 0 < drive35 < drive36        # more drive when bearing away, close-hauled
 
 
+def test_a_failed_instantiation_exits_cleanly(host):
+    # a wrong GUID: fmi2Instantiate logs why and returns NULL; the master exits by itself
+    # (status 1 from the host), no abort at exit
+    cmd, env = host
+    run = subprocess.run([cmd[0], cmd[1], "{not-this-fmu}", *cmd[3:], "1"], capture_output=True, text=True, env=env,
+                         timeout=60)
+    assert run.returncode == 1, run.stderr[-1500:]
+    assert "fmuGUID does not match" in run.stderr and "fmi2Instantiate returned NULL" in run.stderr
+
+
 def test_cpp_master_runs(host, tmp_path):
     # the same master compiled as C++ (the FMI functions are plain C symbols)
     cxx = shutil.which("g++") or shutil.which("c++")
