@@ -159,12 +159,13 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
     def run(step_inputs: Inputs, x):
         nonlocal spent
         if deadline is not None and time.monotonic() > deadline:
-            raise StepBudgetExceeded("the step's wall-time budget is used up")
+            raise StepBudgetExceeded("the step's wall-time budget (max_step_time) is used up")
         case = case_for(base, step_inputs, Ed=Ed, rho=rho)
         if max_iterations is not None:
             left = max_iterations - spent
             if left <= 0:
-                raise StepBudgetExceeded(f"the step's budget of {max_iterations} Newton iterations is used up")
+                raise StepBudgetExceeded(f"the step's budget of max_iterations = {max_iterations} Newton "
+                                         "iterations is used up")
             case = replace(case, solver=replace(case.solver, max_iterations=min(case.solver.max_iterations, left)))
         res = solve(case, x0=x)
         spent += res.iterations

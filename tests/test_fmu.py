@@ -347,7 +347,7 @@ def test_step_budget_is_honoured(fmu_path, tmp_path):
 
     path, _ = fmu_path
     for start, check in (({"max_step_time": 0.5}, "max_step_time = 0.5 s"),
-                         ({"max_iterations": 10}, "10 Newton iterations")):
+                         ({"max_iterations": 10}, "max_iterations = 10 Newton iterations")):
         log = Logger()
         slave, vr, md = open_slave(path, tmp_path, "budget", logger=log, start=start)
         before = outputs(slave, vr, md)
