@@ -4,7 +4,9 @@
  *   fmi2_test_host UNZIPPED_FMU_DIR GUID AWA_VR DRIVE_VR [STEPS]
  *
  * Prints one line per step "step K AWA drive status" and exits 0 only when every call
- * returned what the FMI 2.0 standard asks for. tests/test_fmi_native.py compiles and runs it.
+ * returned what the FMI 2.0 standard asks for. It also round-trips the FMU state through
+ * its serialized form and offers a truncated and a bit-flipped copy, so that a run under
+ * valgrind covers the state parser. tests/test_fmi_native.py compiles and runs it.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -65,8 +67,15 @@ int main(int argc, char **argv) {
     int (*get_real)(Component, const ValueReference *, size_t, double *) =
         (int (*)(Component, const ValueReference *, size_t, double *))dlsym(lib, "fmi2GetReal");
     int (*do_step)(Component, double, double, int) = (int (*)(Component, double, double, int))dlsym(lib, "fmi2DoStep");
+    int (*get_state)(Component, void **) = (int (*)(Component, void **))dlsym(lib, "fmi2GetFMUstate");
+    int (*set_state)(Component, void *) = (int (*)(Component, void *))dlsym(lib, "fmi2SetFMUstate");
+    int (*free_state)(Component, void **) = (int (*)(Component, void **))dlsym(lib, "fmi2FreeFMUstate");
+    int (*state_size)(Component, void *, size_t *) = (int (*)(Component, void *, size_t *))dlsym(lib, "fmi2SerializedFMUstateSize");
+    int (*serialize)(Component, void *, char *, size_t) = (int (*)(Component, void *, char *, size_t))dlsym(lib, "fmi2SerializeFMUstate");
+    int (*deserialize)(Component, const char *, size_t, void **) =
+        (int (*)(Component, const char *, size_t, void **))dlsym(lib, "fmi2DeSerializeFMUstate");
     if (!instantiate || !free_instance || !setup || !enter || !exit_init || !terminate || !set_real || !get_real ||
-        !do_step)
+        !do_step || !get_state || !set_state || !free_state || !state_size || !serialize || !deserialize)
         FAIL("a function is missing: %s", dlerror());
 
     Callbacks cb = {logger, calloc, free, NULL, NULL};
@@ -89,6 +98,20 @@ int main(int argc, char **argv) {
         if (get_real(c, &drive, 1, &value) != OK) FAIL("fmi2GetReal(drive) failed");
         printf("step %d %.1f %.17g %d\n", k, angle, value, status);
     }
+    /* the FMU state: serialize, refuse damaged copies, restore */
+    void *state = NULL, *restored = NULL;
+    size_t size = 0;
+    if (get_state(c, &state) != OK || state_size(c, state, &size) != OK || size < 24) FAIL("fmi2GetFMUstate failed");
+    char *blob = (char *)malloc(size);
+    if (!blob || serialize(c, state, blob, size) != OK) FAIL("fmi2SerializeFMUstate failed");
+    if (deserialize(c, blob, size - 1, &restored) != ERROR || restored) FAIL("a truncated state was accepted");
+    blob[size / 2] ^= 1;
+    if (deserialize(c, blob, size, &restored) != ERROR || restored) FAIL("a bit-flipped state was accepted");
+    blob[size / 2] ^= 1;
+    if (deserialize(c, blob, size, &restored) != OK || set_state(c, restored) != OK) FAIL("the state did not restore");
+    free(blob);
+    if (free_state(c, &state) != OK || free_state(c, &restored) != OK || state || restored)
+        FAIL("fmi2FreeFMUstate failed");
     if (terminate(c) != OK) FAIL("fmi2Terminate failed");
     free_instance(c);
     if (dlclose(lib)) FAIL("dlclose failed: %s", dlerror());
