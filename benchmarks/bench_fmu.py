@@ -393,7 +393,8 @@ def main() -> None:
         print(f"{label:>13} | {r['first_step']:>9.3f}s {r['first_iterations']:>4} | {r['warm_median']:>7.3f}s "
               f"{r['warm_min']:>5.3f}s {r['warm_max']:>5.3f}s {r['warm_iterations']:>4.0f} | "
               f"{r['direct_median']:>9.3f}s | {100 * r['overhead_paired']:>+9.1f}% {100 * r['overhead_of_medians']:>+9.1f}% | "
-              f"{100 * r['layer_fraction']:>9.2f}% {1e3 * r['layer_median_s']:>6.2f}ms | {r['max_rel_diff_drive']:>10.1e} | "
+              f"{100 * r['layer_fraction']:>9.2f}% {1e3 * r['layer_median_s']:>6.2f}ms | "
+              f"{r['max_rel_diff_drive']:>10.1e} | "
               f"{1e3 * r['null_step_median_s']:>7.2f}ms"
               + ("" if r["converged"] else "  (a step did not converge)"), flush=True)
 

@@ -54,8 +54,8 @@ int main(int argc, char **argv) {
 
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) FAIL("dlopen failed: %s", dlerror());
-    Component (*instantiate)(const char *, int, const char *, const char *, const Callbacks *, int, int) =
-        (Component(*)(const char *, int, const char *, const char *, const Callbacks *, int, int))dlsym(lib, "fmi2Instantiate");
+    typedef Component (*Instantiate)(const char *, int, const char *, const char *, const Callbacks *, int, int);
+    Instantiate instantiate = (Instantiate)dlsym(lib, "fmi2Instantiate");
     void (*free_instance)(Component) = (void (*)(Component))dlsym(lib, "fmi2FreeInstance");
     int (*setup)(Component, int, double, double, int, double) =
         (int (*)(Component, int, double, double, int, double))dlsym(lib, "fmi2SetupExperiment");
@@ -70,8 +70,10 @@ int main(int argc, char **argv) {
     int (*get_state)(Component, void **) = (int (*)(Component, void **))dlsym(lib, "fmi2GetFMUstate");
     int (*set_state)(Component, void *) = (int (*)(Component, void *))dlsym(lib, "fmi2SetFMUstate");
     int (*free_state)(Component, void **) = (int (*)(Component, void **))dlsym(lib, "fmi2FreeFMUstate");
-    int (*state_size)(Component, void *, size_t *) = (int (*)(Component, void *, size_t *))dlsym(lib, "fmi2SerializedFMUstateSize");
-    int (*serialize)(Component, void *, char *, size_t) = (int (*)(Component, void *, char *, size_t))dlsym(lib, "fmi2SerializeFMUstate");
+    int (*state_size)(Component, void *, size_t *) =
+        (int (*)(Component, void *, size_t *))dlsym(lib, "fmi2SerializedFMUstateSize");
+    int (*serialize)(Component, void *, char *, size_t) =
+        (int (*)(Component, void *, char *, size_t))dlsym(lib, "fmi2SerializeFMUstate");
     int (*deserialize)(Component, const char *, size_t, void **) =
         (int (*)(Component, const char *, size_t, void **))dlsym(lib, "fmi2DeSerializeFMUstate");
     if (!instantiate || !free_instance || !setup || !enter || !exit_init || !terminate || !set_real || !get_real ||

@@ -56,7 +56,8 @@ def test_inputs_out_of_range_name_the_input():
     # the same limits the FMU declares (README, "MembraneWing.fmu")
     ok = cosim.Inputs(AWS=8.0, AWA=35.0)
     assert cosim.check_inputs(ok) is None
-    for inputs, word in ((cosim.Inputs(AWS=8.0, AWA=180.5), "AWA = 180.5"), (cosim.Inputs(AWS=0.0, AWA=35.0), "AWS = 0"),
+    for inputs, word in ((cosim.Inputs(AWS=8.0, AWA=180.5), "AWA = 180.5"),
+                         (cosim.Inputs(AWS=0.0, AWA=35.0), "AWS = 0"),
                          (cosim.Inputs(AWS=8.0, AWA=35.0, heel=89.5), "heel = 89.5")):
         assert word in cosim.check_inputs(inputs)
     assert cosim.check_inputs(cosim.Inputs(AWS=8.0, AWA=-180.0, heel=-89.0)) is None

@@ -45,7 +45,8 @@ def test_model_description_is_valid_and_complete(fmu_path):
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
     names = {v.name: v for v in md.modelVariables}
-    for name in ["Ed", "rho", "strict", "results_dir", "max_iterations", "max_step_time", "stable", "AWS", "AWA", "heel", "clew.dx", "clew.dy", "clew.dz",
+    for name in ["Ed", "rho", "strict", "results_dir", "max_iterations", "max_step_time", "stable", "AWS", "AWA",
+                 "heel", "clew.dx", "clew.dy", "clew.dz",
                  "head.dz", "lift", "drag", "Fx", "Fy", "Fz", "Mx", "My", "Mz", "CL", "CDi", "drive", "side",
                  "heel_moment", "ce_height", "tack.Fx", "clew.Fy", "luff.Fx", "head.Fz", "leech_line.tension",
                  "stress_max", "stress_min", "wrinkled_fraction", "converged", "iterations", "residual"]:
@@ -318,7 +319,8 @@ def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
     assert text != SMALL
     mirrored_file = tmp_path / "port-tack.toml"
     mirrored_file.write_text(text)
-    port_case = load_case(mirrored_file, ["flow.awa_deg=-35", "flow.heel_deg=-5", "restraint.3.displacement=[0,-0.05,0]"])
+    port_case = load_case(mirrored_file, ["flow.awa_deg=-35", "flow.heel_deg=-5",
+                                          "restraint.3.displacement=[0,-0.05,0]"])   # restraint 3: the clew
     direct = cosim.outputs(port_case, solve(port_case))
     for k, v in direct.items():
         assert p[k] == pytest.approx(v, rel=1e-6, abs=1e-6), k
