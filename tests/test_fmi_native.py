@@ -16,12 +16,16 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from membrane_core.fmu_build import build  # noqa: E402
+from membrane_core.fmu_build import build, c_compiler  # noqa: E402
+
+if c_compiler() is None:
+    pytest.skip("building MembraneWing.fmu needs a C compiler (gcc or cc on PATH, or CC=...)",
+                allow_module_level=True)
 
 ROOT = Path(__file__).parents[1]
 HOST = ROOT / "native" / "fmi2_test_host.c"
 SMALL = (ROOT / "membrane_core" / "cases" / "mainsail.toml").read_text().replace("divisions = [10]", "divisions = [6]")
-CC = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+CC = c_compiler()
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +39,6 @@ def fmu(tmp_path_factory):
 @pytest.fixture(scope="module")
 def host(fmu, tmp_path_factory):
     """(command prefix, environment) of the C master for the unzipped FMU."""
-    if not CC:
-        pytest.skip("no C compiler (gcc or cc) on PATH: the C master cannot be compiled")
     d = tmp_path_factory.mktemp("host")
     exe = d / "fmi2_test_host"
     subprocess.run([CC, "-std=c11", "-D_GNU_SOURCE", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST),
@@ -76,6 +78,16 @@ def test_c_master_runs_20_times(host):
     assert all(r.stdout == runs[0].stdout for r in runs)
     drive35, drive36 = float(steps[0][3]), float(steps[1][3])
     assert 0 < drive35 < drive36        # more drive when bearing away, close-hauled
+
+
+def test_a_failed_instantiation_exits_cleanly(host):
+    # a wrong GUID: fmi2Instantiate logs why and returns NULL; the master exits by itself
+    # (status 1 from the host), no abort at exit
+    cmd, env = host
+    run = subprocess.run([cmd[0], cmd[1], "{not-this-fmu}", *cmd[3:], "1"], capture_output=True, text=True, env=env,
+                         timeout=60)
+    assert run.returncode == 1, run.stderr[-1500:]
+    assert "fmuGUID does not match" in run.stderr and "fmi2Instantiate returned NULL" in run.stderr
 
 
 def test_cpp_master_runs(host, tmp_path):
