@@ -116,11 +116,16 @@ def aero_result(case: Case, mesh, nodes, onset, sol: vlm.VLMSolution, structure:
     if case.frame == "boat":
         extra["extra"] = boat_outputs(sol.force, sol.moment)
     fields.update(extra.pop("fields", {}))
-    return Result(case=case.name, CL=lift / (q * area), CDi=drag / (q * area),
-                  CDi_trefftz=sol.trefftz_drag / (q * area), lift=lift, drag=drag,
-                  force=tuple(sol.force), moment=tuple(sol.moment), reference_area=area,
-                  reference_chord=chord, dynamic_pressure=q, aeroelastic_number=aeroelastic_number, mesh=mesh,
-                  nodes=np.asarray(nodes), fields=fields, **extra, **status)
+    result = Result(case=case.name, CL=lift / (q * area), CDi=drag / (q * area),
+                    CDi_trefftz=sol.trefftz_drag / (q * area), lift=lift, drag=drag,
+                    force=tuple(sol.force), moment=tuple(sol.moment), reference_area=area,
+                    reference_chord=chord, dynamic_pressure=q, aeroelastic_number=aeroelastic_number, mesh=mesh,
+                    nodes=np.asarray(nodes), fields=fields, **extra, **status)
+    if result.status == "converged":      # the validity range travels with every result (API, CLI, FMU)
+        from .validity import flow_warnings
+
+        result = replace(result, warnings=tuple(flow_warnings(case, result)))
+    return result
 
 
 def structure_fields(sr: StructureResult) -> dict:

@@ -90,12 +90,9 @@ def _one_line(exc: Exception) -> str:
 
 
 def _solve(args) -> int:
-    from dataclasses import replace
-
     import numpy as np
 
     from .analysis import solve
-    from .validity import flow_warnings
 
     case = load_case(args.case, args.overrides)
     # every output path is checked before the solve, not found unwritable after it
@@ -108,9 +105,7 @@ def _solve(args) -> int:
 
         _for_option("--plot", check_figure_path, args.plot)
     with np.errstate(all="ignore"):      # a diverging solve reports its status, not numpy's warnings
-        result = solve(case, rigid=args.rigid)
-        if result.status == "converged":
-            result = replace(result, warnings=tuple(flow_warnings(case, result)))
+        result = solve(case, rigid=args.rigid)      # carries its validity warnings
     data = result.to_json()
     if args.json == "-":
         json.dump(data, sys.stdout, indent=2)

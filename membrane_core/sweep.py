@@ -95,9 +95,7 @@ def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[s
         row["status"] = data.get("status") or ""
         row["reason"] = _cell(data.get("reason") or "")
         if result.status == "converged":
-            from .validity import flow_warnings
-
-            row["warnings"] = _cell("; ".join(flow_warnings(c, result)))
+            row["warnings"] = _cell("; ".join(result.warnings))
             warm = (warm + ((point.values[-1], result.nodes),))[-2:]
         if vtu:
             vtu_bytes = _vtu_bytes(result)
