@@ -185,12 +185,15 @@ def quarter_chord(mesh: Mesh, alpha_deg: float = 2.0, symmetry: str | None = "y=
 
 @pytest.mark.parametrize("divisions", [(6, 36), (8, 48)])
 def test_quarter_chord_rectangular_wing_matches_avl(divisions):
-    # AVL 3.x core (optvl 2.5), rectangular AR-6 half wing: CL_alpha = 0.07334/deg. The
-    # quarter-chord lattice at 432 and 768 triangles: 0.07317 and 0.07321 (-0.2 %).
+    # AVL 3.x core (optvl 2.5), rectangular AR-6 half wing: converged CL_alpha = 0.07334/deg;
+    # Trefftz CDi/CL^2 = 0.05369 (12 x 100 per half, uniform). The quarter-chord lattice at
+    # 432 and 768 triangles: CL_alpha 0.07317 and 0.07321 (-0.2 %), CDi/CL^2 0.05316 and
+    # 0.05334 (-1.0 %, -0.7 %).
     mesh = planform([[0, 0, 0], [1, 0, 0], [1, 3, 0], [0, 3, 0]], divisions, span_grading="cosine")
     assert mesh.n_elements <= 1000
-    cl, _, _, _, _ = quarter_chord(mesh)
+    cl, _, cdt, _, _ = quarter_chord(mesh)
     assert cl / 2.0 == pytest.approx(0.07334, rel=0.01)
+    assert cdt / cl**2 == pytest.approx(0.05369, rel=0.02)
 
 
 @pytest.mark.parametrize("divisions", [(6, 30), (8, 40)])
@@ -316,3 +319,14 @@ def test_vortex_core_bounds_the_velocity_of_a_wake_leg():
     assert speed.max() <= 1.0 / (2.0 * np.sqrt(2.0) * np.pi * rc) * (1 + 1e-9)
     far = h >= 3 * rc
     np.testing.assert_allclose(speed[far], 1.0 / (2.0 * np.pi * h[far]), rtol=7e-3)
+
+
+@pytest.mark.slow
+def test_quarter_chord_mainsail_drive_settles_with_the_mesh():
+    # The rigid built-in mainsail's drive changes by less than 1 % between 400 and 1600
+    # elements with the quarter-chord lattice (measured 766.3 -> 760.8 N, 0.72 %); the
+    # paper lattice moves 2.0 % (798.2 -> 782.0 N), checked here as the contrast.
+    def drive(n, lattice):
+        return solve_rigid(load_case("mainsail", [f"mesh.divisions=[{n}]", f"aero.lattice={lattice}"])).extra["drive"]
+    assert abs(drive(40, "quarter-chord") / drive(20, "quarter-chord") - 1.0) < 0.01
+    assert abs(drive(40, "paper") / drive(20, "paper") - 1.0) > 0.015
