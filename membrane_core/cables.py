@@ -6,12 +6,19 @@ Each boundary edge of the cable's node set is a two-node bar with
   f_b = -f_a = T t,  t = (x_b - x_a) / L
   K_bb = (dT/dL) t t^T + (T / L) (I - t t^T)   (material + geometric), K_aa = K_bb = -K_ab.
 T is continuous at the slack transition; the tangent jumps there (as it must).
+
+A sliding cable (a leech line running free in its tabling, tied at its ends) carries one
+tension along its whole length: with L and L0 the sums of its bars' current and rest
+lengths, T_trial = P + EA (L - L0) / L0 on every bar. Its material stiffness couples all
+its bars, (dT/dL) g g^T with g = dL/dx (g has -t on a bar's first node and +t on its
+second); the bar blocks hold the bar-by-bar part of it and `sliding_coupling` the rest.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from .materials import RESIDUAL_STIFFNESS
 
@@ -21,7 +28,8 @@ class Cables:
     """All cable elements of a model.
 
     edges (c, 2) node indices; rest_length (c,) m; EA (c,) N; prestress (c,) N;
-    cable (c,) int index into names; names: one per cable spec (reported group).
+    cable (c,) int index into names; names: one per cable spec (reported group);
+    sliding (k,) bool per cable spec: one tension along the whole cable.
     """
 
     edges: np.ndarray
@@ -30,6 +38,7 @@ class Cables:
     prestress: np.ndarray
     cable: np.ndarray
     names: tuple[str, ...]
+    sliding: np.ndarray
 
     @property
     def n_elements(self) -> int:
@@ -37,11 +46,12 @@ class Cables:
 
 
 def no_cables() -> Cables:
-    return Cables(np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), ())
+    return Cables(np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), (),
+                  np.zeros(0, bool))
 
 
-def make_cables(nodes: np.ndarray, groups: list[tuple[str, np.ndarray, float, float, float]]) -> Cables:
-    """groups: (name, edges (k, 2), EA N, prestress N, rest_length_factor) per cable."""
+def make_cables(nodes: np.ndarray, groups: list[tuple]) -> Cables:
+    """groups: (name, edges (k, 2), EA N, prestress N, rest_length_factor[, sliding]) per cable."""
     if not groups:
         return no_cables()
     edges = np.vstack([g[1] for g in groups]).astype(np.int64)
@@ -49,7 +59,20 @@ def make_cables(nodes: np.ndarray, groups: list[tuple[str, np.ndarray, float, fl
     rep = lambda i: np.repeat([float(g[i]) for g in groups], count)  # noqa: E731
     L_ref = np.linalg.norm(nodes[edges[:, 1]] - nodes[edges[:, 0]], axis=1)
     return Cables(edges=edges, rest_length=rep(4) * L_ref, EA=rep(2), prestress=rep(3),
-                  cable=np.repeat(np.arange(len(groups)), count), names=tuple(g[0] for g in groups))
+                  cable=np.repeat(np.arange(len(groups)), count), names=tuple(g[0] for g in groups),
+                  sliding=np.array([bool(g[5]) if len(g) > 5 else False for g in groups]))
+
+
+def _strain_measure(cables: Cables, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per bar: the length L (c,) m and rest length L0 (c,) m that set its tension - its
+    own, or for a bar of a sliding cable the sums over the whole cable."""
+    if not cables.sliding.any():
+        return L, cables.rest_length
+    k = len(cables.names)
+    total = np.bincount(cables.cable, weights=L, minlength=k)
+    total0 = np.bincount(cables.cable, weights=cables.rest_length, minlength=k)
+    slide = cables.sliding[cables.cable]
+    return np.where(slide, total[cables.cable], L), np.where(slide, total0[cables.cable], cables.rest_length)
 
 
 def cable_response(cables: Cables, x: np.ndarray, tangent: bool = True):
@@ -57,8 +80,8 @@ def cable_response(cables: Cables, x: np.ndarray, tangent: bool = True):
     d = x[cables.edges[:, 1]] - x[cables.edges[:, 0]]
     L = np.linalg.norm(d, axis=1)
     t = d / L[:, None]
-    L0 = cables.rest_length
-    trial = cables.prestress + cables.EA * (L - L0) / L0
+    Ls, L0 = _strain_measure(cables, L)
+    trial = cables.prestress + cables.EA * (Ls - L0) / L0
     taut = trial > 0.0
     scale = np.where(taut, 1.0, RESIDUAL_STIFFNESS)
     T = scale * trial
@@ -69,6 +92,31 @@ def cable_response(cables: Cables, x: np.ndarray, tangent: bool = True):
         k = (scale * cables.EA / L0)[:, None, None] * tt + (T / L)[:, None, None] * (np.eye(3) - tt)
         K = np.block([[k, -k], [-k, k]]) if len(k) else np.zeros((0, 6, 6))
     return forces, K, T, taut
+
+
+def sliding_coupling(cables: Cables, x: np.ndarray) -> sp.csr_matrix:
+    """(3n, 3n) N/m: the part of the sliding cables' material stiffness (dT/dL) g g^T that
+    couples different bars (the bar blocks of cable_response hold the rest)."""
+    n3 = 3 * len(x)
+    if not cables.sliding.any():
+        return sp.csr_matrix((n3, n3))
+    d = x[cables.edges[:, 1]] - x[cables.edges[:, 0]]
+    L = np.linalg.norm(d, axis=1)
+    t = d / L[:, None]
+    Ls, L0 = _strain_measure(cables, L)
+    taut = cables.prestress + cables.EA * (Ls - L0) / L0 > 0.0
+    stiff = np.where(taut, 1.0, RESIDUAL_STIFFNESS) * cables.EA / L0         # dT/dL per bar
+    rows, cols, vals = [], [], []
+    for c in np.flatnonzero(cables.sliding):
+        bars = np.flatnonzero(cables.cable == c)
+        dofs = (3 * cables.edges[bars][:, :, None] + np.arange(3)).reshape(len(bars), 6)   # (b, 6)
+        G = np.concatenate([-t[bars], t[bars]], axis=1)                                  # (b, 6)
+        full = stiff[bars[0]] * np.einsum("ik,jl->ijkl", G, G)                            # (b, b, 6, 6)
+        full[np.arange(len(bars)), np.arange(len(bars))] = 0.0                            # in the bar blocks
+        rows.append(np.broadcast_to(dofs[:, None, :, None], full.shape).ravel())
+        cols.append(np.broadcast_to(dofs[None, :, None, :], full.shape).ravel())
+        vals.append(full.ravel())
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n3, n3))
 
 
 def cable_tensions(cables: Cables, tension: np.ndarray) -> dict[str, float]:

@@ -43,7 +43,8 @@ _TABLES: dict[str, dict[str, str]] = {
 _ARRAYS: dict[str, dict[str, str]] = {
     "restraint": {"set": "str", "type": "str", "direction": "vec3", "normal": "vec3",
                   "displacement": "vec3", "force": "vec3", "name": "str"},
-    "cable": {"set": "str", "EA": "pos", "prestress": "nonneg", "rest_length_factor": "pos", "name": "str"},
+    "cable": {"set": "str", "EA": "pos", "prestress": "nonneg", "rest_length_factor": "pos", "name": "str",
+              "sliding": "bool"},
 }
 _ORTHO = {"E1": "pos", "E2": "pos", "nu12": "num", "G12": "pos", "fibre_direction": "vec3", "thickness": "pos",
           "units": "str"}
@@ -124,6 +125,7 @@ class CableSpec:
     prestress: float = 0.0
     rest_length_factor: float = 1.0
     name: str = ""
+    sliding: bool = False          # one tension along the whole cable (runs free in its tabling)
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ import scipy.sparse.linalg  # noqa: F401  (sp.linalg.spsolve)
 from . import vlm
 from .loads import pressure_forces, skew
 from .membrane import assemble_vector, element_dofs, membrane_response
-from .cables import cable_response
+from .cables import cable_response, sliding_coupling
 from .newton import newton
 from .stability import Stability, assess
 from .structure import (DEFAULT_REGULARIZATION, StructuralModel, StructureResult, mode_namer, structure_result,
@@ -271,7 +271,7 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache
         r_x = f_int - f_ext
 
         def tangent():
-            K = st.pattern.assemble([resp.stiffness, Kc])
+            K = st.pattern.assemble([resp.stiffness, Kc]) + sliding_coupling(st.cables, x)
             if kind != "none":
                 K = K - aero_load_stiffness(model, st, sol, lam, kind)
             K_q = (TT @ K @ T).tocsr()

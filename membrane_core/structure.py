@@ -15,7 +15,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .cables import Cables, cable_response, cable_tensions, make_cables
+from .cables import Cables, cable_response, cable_tensions, make_cables, sliding_coupling
 from .case import Case, CableSpec, MaterialSpec, RestraintSpec, SolverSpec
 from .loads import pressure_forces
 from .materials import (SLACK, WRINKLED, ElementMaterial, Isotropic, MaterialError, Orthotropic,
@@ -175,7 +175,7 @@ def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Seque
         if len(edges) == 0:
             raise StructureError(f"{where}: the set has no boundary edges (a cable needs two adjacent "
                                  "boundary nodes)")
-        cable_groups.append((c.name or c.set, edges, c.EA, c.prestress, c.rest_length_factor))
+        cable_groups.append((c.name or c.set, edges, c.EA, c.prestress, c.rest_length_factor, c.sliding))
     cab = make_cables(mesh.nodes, cable_groups)
     try:
         rmap = make_restraints(mesh.n_nodes, restraint_groups(mesh, restraints))
@@ -309,7 +309,7 @@ def full_residual(model: StructuralModel, x: np.ndarray, pressure: np.ndarray, l
     if extra_force is not None:  # e.g. the lattice's edge forces in a coupled solve
         f_ext = f_ext + np.asarray(extra_force, float).ravel()
     r_x = f_int - f_ext
-    K = model.pattern.assemble([resp.stiffness - Kp, Kc]) if tangent else None
+    K = model.pattern.assemble([resp.stiffness - Kp, Kc]) + sliding_coupling(model.cables, x) if tangent else None
     f_ref = max(float(np.linalg.norm(f_ext)), float(np.linalg.norm(f_int)))
     return r_x, K, _State(x=x, r_x=r_x, f_ref=f_ref, membrane=resp, cable_tension=tension)
 
