@@ -41,7 +41,8 @@ _TABLES: dict[str, dict[str, str]] = {
 }
 _ARRAYS: dict[str, dict[str, str]] = {
     "restraint": {"set": "str", "type": "str", "direction": "vec3", "normal": "vec3",
-                  "displacement": "vec3", "force": "vec3", "name": "str"},
+                  "displacement": "vec3", "force": "vec3", "name": "str", "radius": "nonneg"},
+    "reinforcement": {"set": "str", "factor": "pos", "radius": "nonneg", "name": "str"},
     "cable": {"set": "str", "EA": "pos", "prestress": "nonneg", "rest_length_factor": "pos", "name": "str"},
 }
 _ORTHO = {"E1": "pos", "E2": "pos", "nu12": "num", "G12": "pos", "fibre_direction": "vec3", "thickness": "pos"}
@@ -110,6 +111,17 @@ class RestraintSpec:
     displacement: tuple[float, float, float] | None = None
     force: tuple[float, float, float] | None = None
     name: str = ""
+    radius: float = 0.0   # > 0: the restraint acts on every node within this distance of the set (a ring or board)
+
+
+@dataclass(frozen=True)
+class ReinforcementSpec:
+    """A patch of sail cloth `factor` times as stiff: the elements whose centroid lies within
+    `radius` m of the set's nodes (radius 0: the elements touching the set)."""
+    set: str
+    factor: float
+    radius: float = 0.0
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -154,6 +166,7 @@ class Case:
     source: str = "<case>"
     base_dir: Path = field(default_factory=Path.cwd)
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    reinforcements: tuple[ReinforcementSpec, ...] = ()
 
 
 # ----------------------------------------------------------------------------- loading
@@ -434,7 +447,14 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
     return Case(name=top.get("name", Path(source).stem), frame=frame, description=top.get("description", ""),
                 mesh=mesh, sets=sets, aero=aero, flow=flow, material=material, restraints=restraints,
                 cables=cables, load=load, solver=solver, source=source,
-                base_dir=base_dir or Path.cwd(), raw=copy.deepcopy(dict(data)))
+                base_dir=base_dir or Path.cwd(), raw=copy.deepcopy(dict(data)),
+                reinforcements=_reinforcements(data, source))
+
+
+def _reinforcements(data: Mapping, source: str) -> tuple[ReinforcementSpec, ...]:
+    """[[reinforcement]] entries: set and factor required."""
+    return tuple(_array_entry(data, "reinforcement", i, e, source, ReinforcementSpec)
+                 for i, e in enumerate(_array(data, "reinforcement", source)))
 
 
 def _array(data: Mapping, name: str, source: str) -> list:
@@ -453,7 +473,7 @@ def _array_entry(data, name, i, entry, source, cls):
         if k not in schema:
             raise _unknown(source, f"[[{name}]] {i}", k, schema)
         out[k] = _check(source, f"[[{name}]] {i}", k, schema[k], v)
-    for req in ("set",) + (("type",) if name == "restraint" else ("EA",)):
+    for req in ("set",) + {"restraint": ("type",), "reinforcement": ("factor",)}.get(name, ("EA",)):
         if req not in out:
             raise CaseError(f"{source}: [[{name}]] {i} needs {req} = ...")
     return cls(**out)

@@ -391,7 +391,9 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
         target = lam if warm and done_steps == 0 else min(1.0, lam + dlam)
         res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance,
                      max_iter=budget if warm and done_steps == 0 else st.max_iterations,
-                     line_search=st.line_search, regularization=regularization, mode_namer=namer,
+                     line_search=st.line_search, mode_namer=namer,
+                     # a ramp step from a converged state needs no pseudo-transient start
+                     regularization=0.0 if done_steps else regularization,
                      stall=STALL_ITERATIONS)
         iterations += res.iterations
         history.extend(res.residual_history if not history else res.residual_history[1:])

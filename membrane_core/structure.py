@@ -10,13 +10,13 @@ applied forces and prescribed displacements).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from .cables import Cables, cable_response, cable_tensions, make_cables
-from .case import Case, CableSpec, MaterialSpec, RestraintSpec, SolverSpec
+from .case import Case, CableSpec, MaterialSpec, ReinforcementSpec, RestraintSpec, SolverSpec
 from .loads import pressure_forces
 from .materials import (SLACK, WRINKLED, ElementMaterial, Isotropic, MaterialError, Orthotropic,
                         element_material)
@@ -140,11 +140,21 @@ def _set_nodes(mesh: Mesh, name: str, where: str) -> np.ndarray:
     return np.asarray(nodes, np.int64)
 
 
+def nodes_within(mesh: Mesh, nodes: np.ndarray, radius: float) -> np.ndarray:
+    """The nodes (sorted) whose reference position lies within `radius` m of any of `nodes`."""
+    d = np.linalg.norm(mesh.nodes[:, None, :] - mesh.nodes[nodes][None, :, :], axis=2).min(axis=1)
+    return np.flatnonzero(d <= radius * (1.0 + 1e-12))
+
+
 def restraint_groups(mesh: Mesh, specs: Sequence[RestraintSpec]) -> list[RestraintGroup]:
+    """Restraint groups of the case; a restraint with radius > 0 holds every node within that
+    distance of its set (a clew ring or a head board of finite size, not a point)."""
     groups = []
     for i, r in enumerate(specs):
         where = f"[[restraint]] {i} ({r.type} on set {r.set!r})"
         nodes = _set_nodes(mesh, r.set, where)
+        if r.radius > 0:
+            nodes = nodes_within(mesh, nodes, r.radius)
         try:
             removed = removed_basis(r.type, r.direction, r.normal)
         except ValueError as exc:
@@ -157,16 +167,45 @@ def restraint_groups(mesh: Mesh, specs: Sequence[RestraintSpec]) -> list[Restrai
     return groups
 
 
+def reinforcement_factors(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> np.ndarray:
+    """(m,) stiffness factor per element: the product of the factors of the patches that hold
+    it (centroid within the patch radius of the set's nodes; radius 0: touching the set)."""
+    factor = np.ones(mesh.n_elements)
+    centroids = mesh.nodes[mesh.triangles].mean(axis=1)
+    for i, r in enumerate(specs):
+        nodes = _set_nodes(mesh, r.set, f"[[reinforcement]] {i} (set {r.set!r})")
+        if r.radius > 0:
+            d = np.linalg.norm(centroids[:, None, :] - mesh.nodes[nodes][None, :, :], axis=2).min(axis=1)
+            inside = d <= r.radius
+        else:
+            inside = np.isin(mesh.triangles, nodes).any(axis=1)
+        if not inside.any():
+            raise StructureError(f"[[reinforcement]] {i} (set {r.set!r}): no element lies within radius "
+                                 f"{r.radius:g} m of the set; give a larger radius")
+        factor[inside] *= r.factor
+    return factor
+
+
+def reinforced(mat: ElementMaterial, factor: np.ndarray) -> ElementMaterial:
+    """The material with each element's stiffness scaled by factor (m,); the prestress (a
+    stress) is unchanged, so its effective-strain shift C^-1 p scales by 1/factor."""
+    return replace(mat, C=mat.C * factor[:, None, None], strain_offset=mat.strain_offset / factor[:, None],
+                   Ed=mat.Ed * factor)
+
+
 def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Sequence[RestraintSpec],
                 cables: Sequence[CableSpec] = (), pressure: float | np.ndarray = 0.0,
                 solver: SolverSpec = SolverSpec(), regularization: float = DEFAULT_REGULARIZATION,
-                check_rigid_modes: bool = True) -> StructuralModel:
+                check_rigid_modes: bool = True,
+                reinforcements: Sequence[ReinforcementSpec] = ()) -> StructuralModel:
     """Python-API builder (build_structure is the case-file front end). Raises StructureError."""
     ref = reference_geometry(mesh.nodes, mesh.triangles)
     try:
         mat = element_material(material, ref.frames)
     except MaterialError as exc:
         raise StructureError(f"[material] {exc}") from None
+    if reinforcements:
+        mat = reinforced(mat, reinforcement_factors(mesh, reinforcements))
     cable_groups = []
     for i, c in enumerate(cables):
         where = f"[[cable]] {i} (set {c.set!r})"
@@ -200,7 +239,7 @@ def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Seque
 def build_structure(case: Case, mesh: Mesh) -> StructuralModel:
     """Case + mesh -> StructuralModel. Raises StructureError (one line) for bad input."""
     return build_model(mesh, material_from_spec(case.material), case.restraints, case.cables,
-                       case.load.pressure, case.solver)
+                       case.load.pressure, case.solver, reinforcements=case.reinforcements)
 
 
 # ------------------------------------------------------------------------- rigid modes
