@@ -45,7 +45,10 @@ from .structure import (DEFAULT_REGULARIZATION, StructuralModel, StructureResult
 
 log = logging.getLogger(__name__)
 
-STALL_ITERATIONS = 15  # a Newton attempt that has not halved its residual in this many iterations stops
+# a ramp step (from a converged state) that has not halved its residual in this many
+# iterations stops and is halved; the starts keep their full budget (from a guess, Newton
+# may creep for 20-30 iterations before it converges)
+STALL_ITERATIONS = 15
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,7 +397,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
                      line_search=st.line_search, mode_namer=namer,
                      # a ramp step from a converged state needs no pseudo-transient start
                      regularization=0.0 if done_steps else regularization,
-                     stall=STALL_ITERATIONS)
+                     stall=STALL_ITERATIONS if done_steps and not warm else 0)
         iterations += res.iterations
         history.extend(res.residual_history if not history else res.residual_history[1:])
         if res.converged:

@@ -451,16 +451,16 @@ def stress_measures(principal: np.ndarray, area: np.ndarray) -> dict[str, float]
 
     A point support (a clew or head held at one node) is a stress singularity: the largest
     element stress there grows without bound as the mesh refines. The area-weighted
-    percentiles converge instead: `max_principal` is the major principal stress exceeded
-    on 1 % of the sail's area (99th percentile), `max_principal_p95` on 5 %;
-    `min_principal` is the minor principal stress below which 1 % of the area lies (1st
-    percentile; about zero in a wrinkled sail). `max_principal_element` and
-    `min_principal_element` are the raw element extremes, kept for reference only."""
+    percentiles converge instead: `max_principal_p99` is the major principal stress
+    exceeded on 1 % of the sail's area, `max_principal_p95` on 5 %; `min_principal_p01` is
+    the minor principal stress below which 1 % of the area lies (about zero in a wrinkled
+    sail). `max_principal` and `min_principal` are the element extremes (mesh-dependent at
+    point supports), kept under their old names for existing readers."""
     s1, s2 = principal[:, 0], principal[:, 1]
-    return {"max_principal": area_percentile(s1, area, STRESS_PERCENTILE),
-            "min_principal": area_percentile(s2, area, 100.0 - STRESS_PERCENTILE),
+    return {"max_principal": float(s1.max()), "min_principal": float(s2.min()),
+            "max_principal_p99": area_percentile(s1, area, STRESS_PERCENTILE),
             "max_principal_p95": area_percentile(s1, area, 95.0),
-            "max_principal_element": float(s1.max()), "min_principal_element": float(s2.min())}
+            "min_principal_p01": area_percentile(s2, area, 100.0 - STRESS_PERCENTILE)}
 
 
 def unstable_reason(stability: Stability | None, reason: str) -> str:

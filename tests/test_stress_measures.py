@@ -34,8 +34,8 @@ def test_area_percentile_of_a_linear_field_is_the_area_quantile(percent):
 def test_uniform_stress_gives_that_stress_for_every_measure():
     _, area = square(6)
     s = stress_measures(np.tile([120.0, 30.0], (len(area), 1)), area)
-    assert s["max_principal"] == s["max_principal_p95"] == s["max_principal_element"] == pytest.approx(120.0)
-    assert s["min_principal"] == s["min_principal_element"] == pytest.approx(30.0)
+    assert s["max_principal_p99"] == s["max_principal_p95"] == s["max_principal"] == pytest.approx(120.0)
+    assert s["min_principal_p01"] == s["min_principal"] == pytest.approx(30.0)
 
 
 def fig3_stress(n):
@@ -53,12 +53,12 @@ def test_area_percentile_settles_where_the_element_maximum_diverges():
     # measured (N/m): element max 13.3, 22.6, 39.9, 72.5 at n = 8, 16, 32, 64 (singular at
     # the clew); 95th percentile 5.16, 4.62, 4.65, 4.57; 99th 12.3, 9.45, 8.28, 8.46
     s16, s32 = fig3_stress(16), fig3_stress(32)
-    assert s32["max_principal_element"] > 1.5 * s16["max_principal_element"]
+    assert s32["max_principal"] > 1.5 * s16["max_principal"]
     assert s32["max_principal_p95"] == pytest.approx(s16["max_principal_p95"], rel=0.05)
 
 
 @pytest.mark.slow
 def test_99th_percentile_settles_on_the_finest_meshes():
     s32, s64 = fig3_stress(32), fig3_stress(64)
-    assert s64["max_principal"] == pytest.approx(s32["max_principal"], rel=0.05)
-    assert s64["max_principal_element"] > 1.5 * s32["max_principal_element"]
+    assert s64["max_principal_p99"] == pytest.approx(s32["max_principal_p99"], rel=0.05)
+    assert s64["max_principal"] > 1.5 * s32["max_principal"]
