@@ -107,7 +107,9 @@ def _assess(K) -> Stability:
         w = np.linalg.eigvals(K.toarray() if sp.issparse(K) else np.asarray(K, float))
     else:
         # eigenvalues mu of (K - shift)^-1 largest in modulus <-> eigenvalues of K nearest the shift
-        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8)
+        # a fixed start vector: the same tangent gives the same digits in every process
+        v0 = np.random.default_rng(0).standard_normal(n)
+        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8, v0=v0)
         w = shift + 1.0 / mu
     smallest = complex(w[np.argmin(w.real)])
     negative = int(np.sum(w.real < 0))
