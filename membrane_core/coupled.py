@@ -45,10 +45,7 @@ from .structure import (DEFAULT_REGULARIZATION, StructuralModel, StructureResult
 
 log = logging.getLogger(__name__)
 
-# a ramp step (from a converged state) that has not halved its residual in this many
-# iterations stops and is halved; the starts keep their full budget (from a guess, Newton
-# may creep for 20-30 iterations before it converges)
-STALL_ITERATIONS = 15
+FOLD_BUDGET = 20  # Newton iterations per ramp step once the smallest eigenvalue is falling
 
 
 @dataclass(frozen=True, eq=False)
@@ -392,12 +389,14 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     fold = ""
     while True:
         target = lam if warm and done_steps == 0 else min(1.0, lam + dlam)
-        res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance,
-                     max_iter=budget if warm and done_steps == 0 else st.max_iterations,
-                     line_search=st.line_search, mode_namer=namer,
-                     # a ramp step from a converged state needs no pseudo-transient start
-                     regularization=0.0 if done_steps else regularization,
-                     stall=STALL_ITERATIONS if done_steps and not warm else 0)
+        if warm and done_steps == 0:
+            max_iter = budget
+        elif len(path) >= 2 and path[-1][1] < path[-2][1]:
+            max_iter = min(st.max_iterations, FOLD_BUDGET)    # approaching a fold: do not creep
+        else:
+            max_iter = st.max_iterations
+        res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance, max_iter=max_iter,
+                     line_search=st.line_search, regularization=regularization, mode_namer=namer)
         iterations += res.iterations
         history.extend(res.residual_history if not history else res.residual_history[1:])
         if res.converged:
@@ -410,6 +409,9 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
                 path.append((lam, stab.smallest_real))
                 if not stab.stable:
                     fold = f"the equilibrium path lost stability at load factor {lam:.4g} ({stab.describe()})"
+                    break
+                fold = fold_ahead(path, 1.0)      # the path folds before the full load
+                if fold:
                     break
             continue
         notes.append(f"load factor {target:.4g}: {res.reason}" if not (warm and done_steps == 0)

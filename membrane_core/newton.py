@@ -116,7 +116,7 @@ def _evaluate(fun, q):
 def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8, max_iter: int = 50,
            line_search: bool = True, regularization: float = 0.0,
            mode_namer: Callable[[np.ndarray], str] | None = None,
-           armijo: float = 1e-4, min_step: float = 1.0 / 256, stall: int = 0) -> NewtonResult:
+           armijo: float = 1e-4, min_step: float = 1.0 / 256) -> NewtonResult:
     """Solve r(q) = 0.
 
     residual_and_tangent(q) -> (r (ndof,), K (ndof, ndof) sparse or dense[, f_ref float]).
@@ -124,9 +124,6 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     expensive tangent is formed only at accepted iterates that need a step. regularization: initial pseudo-transient factor c_0 (0 = plain
     Newton). line_search: Armijo backtracking on ||r||^2 (halving down to min_step).
     mode_namer(v) -> str names a null vector of a singular K (e.g. "translation along z").
-    stall: if > 0, give up once `stall` iterations of plain Newton (past the pseudo-transient
-    phase) have not halved the best relative residual (near a fold Newton creeps or wanders;
-    the caller then tries something else instead of spending max_iter iterations).
     Never raises for non-convergence: returns a NewtonResult whose reason says why.
     """
     q = np.array(q0, float)
@@ -138,7 +135,6 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     history = [norm / f_ref]
     c = float(regularization)
     it = 0
-    plain = [] if c > 0 else [norm / f_ref]  # relative residuals of plain-Newton iterates (stall test)
 
     def result(ok: bool, reason: str) -> NewtonResult:
         return NewtonResult(q=q, converged=ok, status="converged" if ok else "not_converged", reason=reason,
@@ -150,9 +146,6 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             return result(False, f"residual is not finite at iteration {it}")
         if norm <= tol * f_ref:
             return result(True, f"relative force residual {norm / f_ref:.2e} <= {tol:g} after {it} iterations")
-        if stall and len(plain) > stall and min(plain[-stall:]) > 0.5 * min(plain[:-stall]):
-            return result(False, f"stalled: the relative force residual ({norm / f_ref:.2e}) did not halve in "
-                                 f"{stall} Newton iterations")
         if it >= max_iter:
             return result(False, f"not converged in {max_iter} iterations: relative force residual "
                                  f"{norm / f_ref:.2e} > tolerance {tol:g}")
@@ -208,7 +201,5 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
         if ref_try is not None and ref_try > 0:
             f_ref = float(ref_try)
         history.append(norm / f_ref)
-        if not pseudo_transient:
-            plain.append(norm / f_ref)
         log.debug("newton: iteration %d, alpha %.3g, relative residual %.3e, regularisation %.1e",
                   it, alpha, norm / f_ref, shift)
