@@ -100,4 +100,4 @@ def test_mainsail_below_its_fold_reports_luffing_quickly():
         r = solve(replace(case, flow=replace(case.flow, awa_deg=awa)), x0=r21.nodes, warm_iterations=20)
         assert r.status == "luffing", r.reason
         assert r.iterations < 0.6 * 870, r.iterations
-        assert "fold" in r.reason
+        assert r.reason.startswith("luffing: no stable equilibrium")
