@@ -220,8 +220,10 @@ def outputs(base: Case, result: Result | None = None) -> dict[str, float]:
         out.update({f"{g}.Fx": r[0], f"{g}.Fy": r[1], f"{g}.Fz": r[2]})
     for cable in cable_names(base):
         out[f"{cable}.tension"] = tension.get(cable, math.nan)
-    out.update({"stress_max": stress.get("max_principal", math.nan),
-                "stress_min": stress.get("min_principal", math.nan),
+    # area-weighted percentiles: they settle with the mesh, the single-element extremes
+    # at a point-held corner do not (docs/structure.md)
+    out.update({"stress_max": stress.get("max_principal_p99", math.nan),
+                "stress_min": stress.get("min_principal_p01", math.nan),
                 "wrinkled_fraction": get("wrinkled_fraction", math.nan),
                 "residual": get("residual", math.nan)})
     return {k: float(v) if v is not None else math.nan for k, v in out.items()}

@@ -122,7 +122,8 @@ def variables_for(case: Case) -> list[Variable]:
             "CDi": "induced-drag coefficient (near field)", "drive": "drive force, positive forward",
             "side": "side force, positive to port", "heel_moment": "heeling moment about the x axis at the "
             "waterline, positive heeling to port", "ce_height": "centre-of-effort height heel_moment / side",
-            "stress_max": "largest principal membrane stress", "stress_min": "smallest principal membrane stress",
+            "stress_max": "major principal membrane stress exceeded on 1 % of the sail's area",
+            "stress_min": "minor principal membrane stress below which 1 % of the area lies",
             "wrinkled_fraction": "wrinkled area / total area",
             "residual": "relative force residual of the last equilibrium"}
     names = list(cosim.outputs(case))
