@@ -13,6 +13,7 @@ cases do; each unknown then costs twice the Biot-Savart work).
 
     python benchmarks/bench_vlm.py            # 250, 1000, 2000, 4000 unknowns
     python benchmarks/bench_vlm.py --quick    # 250, 1000 only
+    python benchmarks/bench_vlm.py --sizes 2000       # the listed sizes only
 """
 from __future__ import annotations
 
@@ -79,8 +80,9 @@ def first_call_seconds() -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="+", choices=sorted(SIZES), help="unknown counts to run")
     args = ap.parse_args()
-    sizes = {k: v for k, v in SIZES.items() if not args.quick or k <= 1000}
+    sizes = {k: v for k, v in SIZES.items() if (not args.quick or k <= 1000) and (not args.sizes or k in args.sizes)}
     print(f"versions: {peers.peer_versions()}")
     print(f"first call in a fresh process (import + JIT load + solve): {first_call_seconds():.2f} s")
     header = (f"{'unknowns':>8} | {'paper full':>10} {'ours full':>10} {'ours half':>10} | {'asb':>8} {'avl':>8} | "
