@@ -1,0 +1,83 @@
+"""Orthotropic sheet pulled along, across and at an angle to its fibres.
+
+Reference outside the code: the transformed compliance of an orthotropic lamina in plane
+stress (R. M. Jones, Mechanics of Composite Materials, 2nd ed., eq. 2.88). With theta the
+angle from the pull direction x to the fibre (axis 1), counter-clockwise, a uniaxial
+stress resultant N along x gives the strains eps_x = S11b N, eps_y = S12b N and the
+engineering shear gamma_xy = S16b N with
+
+    S11b = c^4/E1 + (1/G12 - 2 nu12/E1) s^2 c^2 + s^4/E2
+    S12b = -nu12/E1 (s^4 + c^4) + (1/E1 + 1/E2 - 1/G12) s^2 c^2
+    S16b = (2/E1 + 2 nu12/E1 - 1/G12) s c^3 - (2/E2 + 2 nu12/E1 - 1/G12) s^3 c
+
+For fibres stiffer than the fill, a pull at +30 deg to the fibres shears the strip with
+gamma_xy < 0 (it turns towards the soft direction): the sign of S16b is the check on the
+fibre-angle convention. Small strains, wrinkling off: the sheet is linear, so the
+compliance is C^-1 to round-off (rtol 1e-10).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from membrane_core.materials import Orthotropic, element_material, stress_and_tangent
+
+E1, E2, NU12, G12 = 5.0e5, 1.0e5, 0.3, 4.0e4  # N/m, a laminate with fibres 5x stiffer than the fill
+
+
+def jones_compliance(theta_deg):
+    c, s = np.cos(np.radians(theta_deg)), np.sin(np.radians(theta_deg))
+    s11 = c**4 / E1 + (1 / G12 - 2 * NU12 / E1) * s**2 * c**2 + s**4 / E2
+    s12 = -NU12 / E1 * (s**4 + c**4) + (1 / E1 + 1 / E2 - 1 / G12) * s**2 * c**2
+    s16 = (2 / E1 + 2 * NU12 / E1 - 1 / G12) * s * c**3 - (2 / E2 + 2 * NU12 / E1 - 1 / G12) * s**3 * c
+    return np.array([s11, s12, s16])
+
+
+def sheet(theta_deg, frame_turn_deg=0.0):
+    """One element whose local axes are the global x, y (turned by frame_turn_deg about z),
+    fibres at theta_deg from x in the plane."""
+    t = np.radians(theta_deg)
+    a = np.radians(frame_turn_deg)
+    frames = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)], [0.0, 0.0]]])
+    mat = Orthotropic(E1=E1, E2=E2, nu12=NU12, G12=G12, fibre_direction=(np.cos(t), np.sin(t), 0.0),
+                      wrinkling=False)
+    return element_material(mat, frames)
+
+
+def strain_under_uniaxial_pull(mat, N=100.0):
+    """Strain (3,) [eps_x, eps_y, gamma_xy] that gives the stress resultant [N, 0, 0]."""
+    e = np.linalg.solve(mat.C[0], np.array([N, 0.0, 0.0]))
+    S, _, _ = stress_and_tangent(mat, e[None, :])
+    np.testing.assert_allclose(S[0], [N, 0.0, 0.0], rtol=0, atol=1e-10 * N)  # the stress law is C e
+    return e
+
+
+@pytest.mark.parametrize("theta", [0.0, 90.0, 30.0, -30.0, 45.0])
+def test_strip_pulled_at_an_angle_to_the_fibres_has_the_laminate_compliance(theta):
+    N = 100.0
+    e = strain_under_uniaxial_pull(sheet(theta), N)
+    np.testing.assert_allclose(e / N, jones_compliance(theta), rtol=1e-10, atol=1e-12 * abs(jones_compliance(theta)[0]))
+
+
+def test_along_and_across_the_fibres_are_the_engineering_moduli():
+    # along: eps_x = N/E1, eps_y = -nu12 N/E1; across: eps_x = N/E2, eps_y = -nu21 N/E2 with
+    # nu21 = nu12 E2/E1 (reciprocity); no shear coupling on the material axes
+    N = 100.0
+    along, across = strain_under_uniaxial_pull(sheet(0.0), N), strain_under_uniaxial_pull(sheet(90.0), N)
+    np.testing.assert_allclose(along, [N / E1, -NU12 * N / E1, 0.0], rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(across, [N / E2, -NU12 * E2 / E1 * N / E2, 0.0], rtol=1e-12, atol=1e-18)
+
+
+def test_pull_at_plus_30_deg_to_stiff_fibres_shears_towards_the_soft_direction():
+    # sign of the shear coupling: fibre at +30 deg, fill at +120 (= -60) deg; the strip
+    # stretches most towards the fill, so its principal strain turns to negative angles
+    e = strain_under_uniaxial_pull(sheet(30.0))
+    assert e[2] < 0.0
+    assert strain_under_uniaxial_pull(sheet(-30.0))[2] == pytest.approx(-e[2], rel=1e-12)
+
+
+def test_compliance_follows_the_fibre_in_a_turned_element_frame():
+    # the same fibre direction (30 deg from global x) in an element whose local axes are
+    # turned by 50 deg: in local axes the fibre is at -20 deg, and the compliance is Jones's at -20
+    e = strain_under_uniaxial_pull(sheet(30.0, frame_turn_deg=50.0))
+    np.testing.assert_allclose(e / 100.0, jones_compliance(-20.0), rtol=1e-10)
