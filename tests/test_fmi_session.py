@@ -61,3 +61,24 @@ def test_inputs_out_of_range_name_the_input():
                          (cosim.Inputs(AWS=8.0, AWA=35.0, heel=89.5), "heel = 89.5")):
         assert word in cosim.check_inputs(inputs)
     assert cosim.check_inputs(cosim.Inputs(AWS=8.0, AWA=-180.0, heel=-89.0)) is None
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize("inputs, words", [
+    (dict(AWS=NAN, AWA=35.0), "AWS = nan"), (dict(AWS=8.0, AWA=NAN), "AWA = nan"),
+    (dict(AWS=8.0, AWA=35.0, heel=NAN), "heel = nan"), (dict(AWS=-1.0, AWA=35.0), "AWS = -1"),
+    (dict(AWS=8.0, AWA=-180.5), "AWA = -180.5"), (dict(AWS=8.0, AWA=35.0, heel=90.0), "heel = 90"),
+    (dict(AWS=8.0, AWA=35.0, heel=-90.0), "heel = -90"), (dict(AWS=8.0, AWA=35.0, heel=-89.5), "heel = -89.5"),
+    (dict(AWS=8.0, AWA=35.0, displacements={"clew": (0.0, NAN, 0.0)}), "clew.dy = nan")])
+def test_every_input_check_refuses_and_names_the_input(inputs, words):
+    # README "MembraneWing.fmu": AWS >= 0 (0 has no equilibrium), AWA in [-180, 180],
+    # |heel| <= 89 (at 90 deg the rig lies in the water plane), every input finite
+    assert words in cosim.check_inputs(cosim.Inputs(**inputs))
+
+
+def test_the_edges_of_the_input_ranges_are_accepted():
+    for inputs in (dict(AWS=1e-3, AWA=180.0, heel=89.0), dict(AWS=8.0, AWA=-180.0, heel=-89.0),
+                   dict(AWS=8.0, AWA=0.0, displacements={"clew": (0.1, -0.2, 0.0)})):
+        assert cosim.check_inputs(cosim.Inputs(**inputs)) is None

@@ -55,7 +55,10 @@ def test_model_description_is_valid_and_complete(fmu_path):
         assert v.description, v.name
         if v.type == "Real" and v.name not in ("CL", "CDi", "wrinkled_fraction", "residual"):
             assert v.unit, v.name
-    assert names["AWA"].unit == "deg" and float(names["AWS"].min) == 0.0
+    assert names["AWA"].unit == "deg"
+    assert float(names["AWS"].min) == 0.0
+    # parameters: a stiffness or density at or below 1e-6 is refused by the declared min
+    assert float(names["Ed"].min) == 1e-6 and float(names["rho"].min) == 1e-6
     # the declared ranges are the accepted ones (membrane_core.cosim checks the same)
     assert (float(names["AWA"].min), float(names["AWA"].max)) == cosim.AWA_RANGE == (-180.0, 180.0)
     assert (float(names["heel"].min), float(names["heel"].max)) == cosim.HEEL_RANGE == (-89.0, 89.0)
@@ -183,7 +186,8 @@ def test_two_instances_are_independent(fmu_path, tmp_path):
 
 
 @pytest.mark.parametrize("name, value", [("AWS", float("nan")), ("AWS", -2.0), ("AWA", 360.0), ("AWA", 1e9),
-                                         ("AWA", -180.5), ("heel", 89.5)])
+                                         ("AWA", -180.5), ("heel", 89.5), ("heel", 90.0), ("heel", -90.0),
+                                         ("heel", float("nan"))])
 def test_value_outside_the_declared_range_is_refused(fmu_path, tmp_path, name, value):
     # FMI 2.0: a value outside [min, max] of modelDescription.xml is a master mistake:
     # fmi2Error, the value is not taken, and the instance goes on
