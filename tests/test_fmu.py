@@ -422,7 +422,12 @@ def test_repeated_loads_in_fresh_processes_exit_cleanly(fmu_path, tmp_path):
 
 def test_cross_check_reference_result(tmp_path):
     # FMI cross-check artefacts in fmu_src/: the default FMU driven through the input file
-    # must reproduce the checked-in reference (fmpy.util.validate_result: no outliers).
+    # must reproduce the checked-in reference. The reference is not the FMU's own output: it
+    # comes from cold direct solves through membrane_core.analysis at tolerance 1e-10
+    # (fmu_src/make_reference.py). Band: 1e-4 of each value (the two paths differ only by
+    # the solver tolerance and the warm start: 1e-7 relative measured; a 1 % force error
+    # fails by a factor 100),
+    # and one element of 100 for wrinkled_fraction (a count of elements).
     from fmpy.util import read_csv, validate_result
 
     here = Path(__file__).parents[1] / "fmu_src"
@@ -432,10 +437,38 @@ def test_cross_check_reference_result(tmp_path):
     finally:
         sys.path.remove(str(here))
     opts = dict(line.split(",") for line in (here / "MembraneWing_ref.opt").read_text().splitlines() if line.strip())
-    assert float(opts["StopTime"]) == 10.0
+    assert float(opts["StopTime"]) == make_reference.STOP_TIME == 10.0
     result = make_reference.simulate(build("mainsail", tmp_path / "MembraneWing.fmu"))
     reference = read_csv(here / "MembraneWing_ref.csv")
-    assert validate_result(result, reference, stop_time=float(opts["StopTime"])) == 0
+    assert len(result) == len(reference) == 11
+    np.testing.assert_allclose(result["time"], reference["time"])
+    for name in make_reference.OUTPUTS:
+        got, want = np.asarray(result[name]), np.asarray(reference[name])
+        if name == "wrinkled_fraction":
+            np.testing.assert_allclose(got, want, rtol=0, atol=0.011, err_msg=name)
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-9 * np.abs(want).max(), err_msg=name)
+    assert validate_result(result, reference, stop_time=float(opts["StopTime"])) == 0  # fmpy's own check
+
+
+def test_cross_check_reference_rows_are_the_direct_solves_at_the_right_inputs():
+    # the row at t = 1 s holds the equilibrium for the inputs at t = 0 (fmpy applies inputs
+    # at a step's start and records its end): rows 0 and 1 equal, and row 3 is the
+    # solve at the input file's t = 2 s (AWS 8, AWA 36) -- spot-checked by a fresh solve
+    here = Path(__file__).parents[1] / "fmu_src"
+    sys.path.insert(0, str(here))
+    try:
+        import make_reference
+    finally:
+        sys.path.remove(str(here))
+    from fmpy.util import read_csv
+
+    reference = read_csv(here / "MembraneWing_ref.csv")
+    assert reference["lift"][0] == reference["lift"][1]
+    assert make_reference.inputs_at(make_reference.input_table(), 2.0)["AWA"] == 36.0
+    fresh = make_reference.direct_outputs(8.0, 36.0, {})
+    for name in ("lift", "drive", "side", "heel_moment", "clew.Fx"):
+        assert reference[name][3] == pytest.approx(fresh[name], rel=1e-9), name
 
 
 def test_quick_start_summary_script(tmp_path):
