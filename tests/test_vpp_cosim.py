@@ -87,6 +87,42 @@ def test_boat_speed_settles_with_forces_in_balance(steady):
     assert steady["righting_moment"] == pytest.approx(60000.0 * math.sin(math.radians(steady["heel"])), rel=1e-9)
 
 
+def direct_vpp(case, tws=6.5, twa=52.0, k=60000.0):
+    """Boat speed (m/s) and heel (deg) from the force balance solved without co-simulation:
+    scipy root-finding of drive(V, heel) = R(V) and heel_moment(V, heel) = k sin(heel), each
+    sail force from a cold direct solve (membrane_core.analysis, tolerance 1e-10) at the
+    apparent wind of V (YachtModel.py's equations and defaults, written out here)."""
+    from scipy.optimize import root
+
+    from membrane_core.analysis import solve
+    from membrane_core.case import load_case
+
+    def resistance(v):
+        return 0.5 * 1025.0 * 25.0 * 0.0035 * v * v + 1.9 * v**4
+
+    def imbalance(u):
+        v, heel = float(u[0]), float(u[1])
+        ax, ay = tws * math.cos(math.radians(twa)) + v, tws * math.sin(math.radians(twa))
+        r = solve(load_case(case, [f"flow.aws={math.hypot(ax, ay)!r}",
+                                   f"flow.awa_deg={math.degrees(math.atan2(ay, ax))!r}",
+                                   f"flow.heel_deg={heel!r}", "solver.tolerance=1e-10"]))
+        assert r.converged, r.reason
+        return [(r.extra["drive"] - resistance(v)) / 600.0,
+                (r.extra["heel_moment"] - k * math.sin(math.radians(heel))) / 6000.0]
+
+    sol = root(imbalance, [3.0, 10.0], method="hybr", options={"xtol": 1e-8})  # a start away from the answer
+    assert sol.success, sol.message
+    return float(sol.x[0]), float(sol.x[1])
+
+
+def test_settled_speed_and_heel_match_a_direct_vpp_solve(system, steady):
+    # the co-simulation must settle where the force balance is, within 1 % (the run stops
+    # when V changes by < 2e-4 m/s over 5 steps; its remaining transient is ~1e-4 of V)
+    v, heel = direct_vpp(system[1])
+    assert steady["V"] == pytest.approx(v, rel=0.01)
+    assert steady["heel"] == pytest.approx(heel, rel=0.01)
+
+
 def test_steady_state_is_physical(steady):
     v, heel, aws, awa = steady["V"], steady["heel"], steady["AWS"], steady["AWA"]
     assert 4.0 < steady["V_kn"] < 9.0  # a 35 ft yacht close-hauled in 12.6 kn of true wind
