@@ -1,10 +1,10 @@
-"""Quick check of the peer VLM wrappers (benchmarks/peers.py).
+"""Check of the peer VLM wrappers (benchmarks/peers.py) and of our lattice against them.
 
-Run directly:   python benchmarks/test_peers_smoke.py [--no-timing]
+As tests (needs the `bench` extra: aerosandbox, optvl; outside the default test path):
 
-This is a script, not a pytest module.  It lives outside tests/ and its test
-body is guarded by ``__main__``, so pytest collection finds nothing to run
-here.
+    python -m pytest benchmarks/test_peers_smoke.py
+
+As a report with timings:   python benchmarks/test_peers_smoke.py [--no-timing]
 
 1. Arrow wing (LE sweep 45 deg, taper 0, AR 4.5) at alpha = 2 and 4 deg with
    4x8 and 12x24 panels per half wing.  Lift slope and CDi/CL^2 are compared
@@ -115,6 +115,57 @@ def timing():
         "\nreusing the factorised AIC.  asb mem = tracemalloc peak; avl mem = VmHWM growth"
         "\nduring the first solve (static Fortran arrays)."
     )
+
+
+# ----------------------------------------------------------------------------- pytest
+
+def _peer_slopes(nc, ns, semispan=2.25):
+    corners = peers.arrow_wing_corners(semispan=semispan, aspect_ratio=4.5)
+    out = {}
+    for name, fn in PEERS.items():
+        r2, r4 = fn(corners, nc, ns, 2.0), fn(corners, nc, ns, 4.0)
+        out[name] = ((r4["CL"] - r2["CL"]) / 2.0, r4["CDi_trefftz"] / r4["CL"] ** 2, r4)
+    return out
+
+
+def test_peers_agree_on_the_same_lattice_and_match_the_classical_vlm():
+    # AeroSandbox and AVL solve the same quadrilateral lattice: equal to 1e-6 (both codes
+    # documented to agree to about 1e-7). The 4x8 arrow wing against Margason & Lamar's
+    # quadrilateral-VLM values (0.0607 /deg, CDi/CL^2 0.071): within 1 % and 3 %.
+    import pytest
+
+    pytest.importorskip("aerosandbox")
+    pytest.importorskip("optvl")
+    got = _peer_slopes(4, 8)
+    (sa, ka, ra), (sv, kv, rv) = got["aerosandbox"], got["avl(optvl)"]
+    assert abs(ra["CL"] / rv["CL"] - 1) < 1e-6 and abs(ra["CDi_trefftz"] / rv["CDi_trefftz"] - 1) < 1e-6
+    assert sv == pytest.approx(REF_SLOPE, rel=0.01)
+    assert kv == pytest.approx(REF_K, rel=0.03)
+
+
+def test_our_lattice_matches_avl_on_the_arrow_wing():
+    # The project's quarter-chord triangular lattice (built-in case arrow-wing, 12x24) and
+    # AVL's quadrilateral lattice (12x24 per half wing) tend to the same lifting-surface
+    # limit; at this mesh our lift slope is 2.3 % below AVL's and rising with refinement
+    # (0.0582, 0.0587, 0.0591 /deg at 4x8, 8x16, 12x24), the Trefftz CDi/CL^2 within 1 %.
+    # Bands 3 % and 2 %: a 5 % error fails.
+    import pytest
+
+    pytest.importorskip("optvl")
+    from membrane_core.analysis import solve_rigid
+    from membrane_core.case import load_case
+
+    corners = peers.arrow_wing_corners(semispan=2.25, aspect_ratio=4.5)
+    r2, r4 = peers.run_avl(corners, 12, 24, 2.0), peers.run_avl(corners, 12, 24, 4.0)
+    avl_slope, avl_k = (r4["CL"] - r2["CL"]) / 2.0, r4["CDi"] / r4["CL"] ** 2
+    ours = {a: solve_rigid(load_case("arrow-wing", ["mesh.divisions=[12, 24]", f"flow.alpha_deg={a}"]))
+            for a in (2.0, 4.0)}
+    import numpy as np
+
+    np.testing.assert_allclose(np.asarray(load_case("arrow-wing").mesh.corners, float), corners)  # same planform
+    slope = (ours[4.0].CL - ours[2.0].CL) / 2.0
+    assert slope == pytest.approx(avl_slope, rel=0.03)
+    assert ours[4.0].CDi_trefftz / ours[4.0].CL ** 2 == pytest.approx(avl_k, rel=0.02)
 
 
 def main(argv):
