@@ -81,3 +81,16 @@ def test_compliance_follows_the_fibre_in_a_turned_element_frame():
     # turned by 50 deg: in local axes the fibre is at -20 deg, and the compliance is Jones's at -20
     e = strain_under_uniaxial_pull(sheet(30.0, frame_turn_deg=50.0))
     np.testing.assert_allclose(e / 100.0, jones_compliance(-20.0), rtol=1e-10)
+
+
+def test_positive_definiteness_bound_is_nu12_squared_e2_over_e1():
+    # an orthotropic plane-stress compliance is positive definite iff nu12^2 E2/E1 < 1
+    # (Jones, eq. 2.51 ff.): nu12 = 0.9 with E1 = E2 is a valid (if odd) sheet, 1.05 is not;
+    # with E1 = 4 E2, nu12 up to 2 is valid
+    from membrane_core.materials import MaterialError
+
+    Orthotropic(E1=1e5, E2=1e5, nu12=0.9, G12=1e4)
+    Orthotropic(E1=4e5, E2=1e5, nu12=1.9, G12=1e4)
+    for e1, nu in ((1e5, 1.05), (4e5, 2.05)):
+        with pytest.raises(MaterialError, match="not positive definite"):
+            Orthotropic(E1=e1, E2=1e5, nu12=nu, G12=1e4)

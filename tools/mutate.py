@@ -35,15 +35,15 @@ FMU_SUBSET = ("not repeated_loads and not simulate_api and not cross_check and n
               "and not step_budget and not two_instances")
 # module -> the test files that exercise it (kept small: each mutant runs them with -x)
 TESTS = {
-    "vlm": ["tests/test_vlm.py", "tests/test_boat_frame.py"],
-    "kernels": ["tests/test_vlm.py", "tests/test_boat_frame.py"],
-    "membrane": ["tests/test_structure_physics.py", "tests/test_structure_tangents.py"],
+    "vlm": ["tests/test_boat_frame.py", "tests/test_vlm.py"],
+    "kernels": ["tests/test_boat_frame.py", "tests/test_vlm.py"],
+    "membrane": ["tests/test_structure_tangents.py", "tests/test_structure_physics.py"],
     "materials": ["tests/test_orthotropic_strips.py", "tests/test_structure_orthotropic.py",
                   "tests/test_structure_physics.py"],
     "cables": ["tests/test_structure_more.py"],
     "restraints": ["tests/test_structure_more.py", "tests/test_structure_physics.py"],
-    "flow": ["tests/test_boat_frame.py", "tests/test_vlm.py", "tests/test_coupled.py"],
-    "analysis": ["tests/test_boat_frame.py", "tests/test_coupled.py"],
+    "flow": ["tests/test_boat_frame.py", "tests/test_coupled.py", "tests/test_vlm.py"],
+    "analysis": ["tests/test_analysis_semantics.py", "tests/test_boat_frame.py", "tests/test_coupled.py"],
     "cosim": ["tests/test_fmi_session.py", "tests/test_fmu.py", "-k", FMU_SUBSET],
     "fmi": ["tests/test_fmi_session.py", "tests/test_fmu.py", "-k", FMU_SUBSET],
 }
@@ -165,6 +165,8 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=150.0, help="seconds per mutant; a timeout counts as killed")
     ap.add_argument("--out", default="mutation-results.jsonl")
     ap.add_argument("--check", action="store_true", help="first run each module's tests unmutated")
+    ap.add_argument("--rerun", metavar="RESULTS", help="run the survivors of an earlier results file again "
+                    "(with the current tests) instead of sampling")
     ap.add_argument("--list", metavar="MODULE", help="print the candidate mutations of MODULE and stop")
     args = ap.parse_args(argv)
     if args.list:
@@ -175,6 +177,22 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="mutants-") as tmp, open(args.out, "a") as log:
         root = Path(tmp)
         copy_project(root)
+        if args.rerun:
+            survivors = [json.loads(line) for line in open(args.rerun) if line.strip()]
+            for old in survivors:
+                if old["status"] != "survived":
+                    continue
+                module = old["module"]
+                path = root / PACKAGE / f"{module}.py"
+                original = path.read_text()
+                path.write_text(mutated_source(original, old["index"]))
+                status, seconds, tail = run_tests(root, TESTS[module], args.timeout)
+                path.write_text(original)
+                row = {**old, "status": status, "seconds": round(seconds, 1), "tail": tail, "rerun": True}
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+                print(f"{status:9s} {seconds:6.1f}s {module}.py:{old['line']} {old['what']} (rerun)", flush=True)
+            return 0
         for module in args.modules:
             if args.check:
                 status, seconds, tail = run_tests(root, TESTS[module], 1800)
