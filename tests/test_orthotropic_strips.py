@@ -94,3 +94,24 @@ def test_positive_definiteness_bound_is_nu12_squared_e2_over_e1():
     for e1, nu in ((1e5, 1.05), (4e5, 2.05)):
         with pytest.raises(MaterialError, match="not positive definite"):
             Orthotropic(E1=e1, E2=1e5, nu12=nu, G12=1e4)
+
+
+def test_tension_field_of_a_strongly_anisotropic_sheet_scales_with_its_stiffness():
+    # The tension-field equations (Roddeman et al. 1987) are linear in C for a given strain:
+    # a sheet 1e4 times softer carries 1e4 times less stress, in every state, with the same
+    # wrinkle angle. E1/E2 = 500 sends about a third of the wrinkled elements through the
+    # least-energy restart of the Newton solve, so that path is checked too (1e-8: Newton
+    # stops at 1e-13 relative, the restart at 1e-9).
+    rng = np.random.default_rng(5)
+    m = 600
+    frames = np.tile(np.eye(3)[:, :2], (m, 1, 1))
+    e = rng.normal(0.0, 0.01, (m, 3))
+    e[:, 0] = np.abs(e[:, 0]) + 0.005
+    stiff, soft = (element_material(Orthotropic(E1=5e5 * k, E2=1e3 * k, nu12=0.3, G12=2e2 * k,
+                                                fibre_direction=(1.0, 0.6, 0.0)), frames) for k in (1.0, 1e-4))
+    S1, D1, st1 = stress_and_tangent(stiff, e)
+    S2, D2, st2 = stress_and_tangent(soft, e)
+    assert np.mean(st1 == 1) > 0.2          # a good share of wrinkled elements
+    np.testing.assert_array_equal(st1, st2)
+    np.testing.assert_allclose(1e4 * S2, S1, rtol=1e-8, atol=1e-8 * np.abs(S1).max())
+    np.testing.assert_allclose(1e4 * D2, D1, rtol=1e-6, atol=1e-8 * np.abs(D1).max())
