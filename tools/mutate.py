@@ -35,7 +35,7 @@ FMU_SUBSET = ("not repeated_loads and not simulate_api and not cross_check and n
               "and not step_budget and not two_instances")
 # module -> the test files that exercise it (kept small: each mutant runs them with -x)
 TESTS = {
-    "vlm": ["tests/test_boat_frame.py", "tests/test_vlm.py"],
+    "vlm": ["tests/test_boat_frame.py", "tests/test_vlm_fields.py", "tests/test_vlm.py"],
     "kernels": ["tests/test_boat_frame.py", "tests/test_vlm.py"],
     "membrane": ["tests/test_structure_tangents.py", "tests/test_structure_physics.py"],
     "materials": ["tests/test_orthotropic_strips.py", "tests/test_structure_orthotropic.py",
