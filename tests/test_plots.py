@@ -17,6 +17,20 @@ from membrane_core.plots import draw_stress_glyphs, key_label, plot_result, swee
 from membrane_core.sweep import main as sweep_main, read_csv, run_sweep, vtu_name  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def image_content(path):
+    """(ink, colours) of a PNG: the fraction of pixels that are not white and the number of
+    distinct saturated colours (|r - g| or |g - b| > 0.2, binned by 1/8: lines and colour
+    maps, not black or grey text). Axes with nothing drawn in them have ink ~0.02 and no
+    colour; the thresholds below sit well above that and below what the figures measure."""
+    import matplotlib.image as mpimg
+
+    rgb = mpimg.imread(str(path))[..., :3]
+    ink = np.any(rgb < 0.95, axis=-1)
+    sat = (np.abs(rgb[..., 0] - rgb[..., 1]) > 0.2) | (np.abs(rgb[..., 1] - rgb[..., 2]) > 0.2)
+    colours = len(np.unique((rgb[sat] * 8).astype(int), axis=0))
+    return float(ink.mean()), colours
 CASE, FAST = "triangular-sail", ["mesh.divisions=[4]"]
 
 
@@ -30,6 +44,8 @@ def test_solve_plot_has_three_panels_with_glyphs_per_state(sail, tmp_path):
 
     out = plot_result(sail, tmp_path / "sail.png")
     assert out.read_bytes()[:8] == PNG and out.stat().st_size > 20_000
+    ink, colours = image_content(out)   # measured 0.085 and 54: a pressure colour map and glyphs
+    assert 0.04 < ink < 0.5 and colours >= 25
     # the glyph panel: one legend entry per element state present, counts adding up
     state = sail.fields["state"]
     fig, ax = plt.subplots()
@@ -70,6 +86,8 @@ def test_sweep_plot_vtu_dir_and_pvd(tmp_path, capsys):
             "--csv", str(csv_path), "--plot", str(plot), "--vtu-dir", str(vtu), "--no-progress"]
     assert sweep_main(argv) == 0
     assert plot.read_bytes()[:8] == PNG and plot.stat().st_size > 20_000
+    ink, colours = image_content(plot)  # measured 0.061 and 11: one coloured line per series
+    assert 0.03 < ink < 0.5 and colours >= 5
     cols, rows = read_csv(csv_path)
     files = sorted(p.name for p in vtu.glob("*.vtu"))
     assert files == [vtu_name(i) for i in range(6)]
@@ -137,6 +155,8 @@ def test_sweep_plot_of_a_non_numeric_key_uses_categories(tmp_path):
                          overrides=FAST, progress=False)
     out = plot_sweep(csv_path, tmp_path / "k.png")
     assert out.read_bytes()[:8] == PNG and out.stat().st_size > 10_000
+    ink, colours = image_content(out)   # measured 0.050 and 2
+    assert 0.03 < ink < 0.5 and colours >= 1
     _, rows = read_csv(csv_path)
     # the two tangents reach the same equilibrium (a check of the sweep, not only the plot)
     assert float(rows[0]["CL"]) == pytest.approx(float(rows[1]["CL"]), rel=1e-6)
@@ -153,6 +173,8 @@ def test_sweep_plot_of_a_structure_only_sweep_draws_shape_and_stress(tmp_path):
     assert d[0] < d[1] < d[2] and d[2] / d[0] < 3.0
     out = plot_sweep(csv_path, tmp_path / "p.png")
     assert out.read_bytes()[:8] == PNG and out.stat().st_size > 10_000
+    ink, colours = image_content(out)   # measured 0.068 and 8: shape and stress curves
+    assert 0.03 < ink < 0.5 and colours >= 4
 
 
 def test_sweep_plot_with_nothing_solved_says_so(tmp_path):

@@ -70,7 +70,9 @@ def test_fig6_restrained_membrane_lifts_more_than_rigid(quick):
     # more stretch (smaller AE), more lift
     cl = {ae: {r["alpha"]: r["CL"] for r in f6[("restrained", ae)]}[4.0] for ae in (1e3, 1e4)}
     assert cl[1e3] > cl[1e4]
-    # rigid lift slope near the paper's 0.0572 (the planform was chosen for it)
+    # regression pin, not validation: the paper does not give the Fig. 6 planform, so ours was
+    # chosen to have the paper's rigid slope 0.0572 /deg; this keeps it so. Rigid lift
+    # slopes are validated against the paper's Table 1 (above) and AVL (tests/test_vlm.py).
     assert rigid[2.0] / 2.0 == pytest.approx(0.0572, rel=0.02)
 
 

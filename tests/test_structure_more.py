@@ -343,6 +343,8 @@ def test_case_file_pressure_load_matches_the_python_api():
     api = solve_structure(build_model(mesh, Isotropic(Ed=1e3, nu=0.3), [RestraintSpec(set="rim", type="fixed")],
                                       pressure=0.1, solver=SolverSpec(tolerance=1e-11)))
     np.testing.assert_allclose(res.positions, api.positions, rtol=0, atol=1e-13)
+    # regression pin (this mesh's own earlier answer); membrane deflection under pressure is
+    # validated against Hencky's solution in tests/test_structure_physics.py
     assert res.max_displacement == pytest.approx(0.01314, rel=1e-3)
     load = pressure_resultant(res.positions, mesh.triangles, 0.1)
     assert np.abs(res.reactions["rim"] + load).max() < 1e-9 * np.abs(load).max()

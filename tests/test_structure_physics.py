@@ -291,7 +291,10 @@ def test_fig3_clew_force_converges_with_element_size():
             best = (resid[0], p, coef)
     _, p, (F_inf, C) = best
     assert 0.3 < p < 0.6, (F, p)
-    assert 0.3 < F_inf < 0.6  # extrapolated clew force / (q c^2)
+    # extrapolated clew force / (q c^2): a plausibility band, not a reference (the paper
+    # gives no converged value); the outside checks here are the paper's own observation
+    # (F linear in 1/n over n = 4..7) and the measured order
+    assert 0.3 < F_inf < 0.6
     # the paper's range: F(n) nearly linear in 1/n for n = 4..7
     n4 = np.array([4, 5, 6, 7])
     F4 = np.array([fig3_clew_force(n) for n in n4])
