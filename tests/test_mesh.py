@@ -76,6 +76,12 @@ def test_meshio_import_of_an_stl_merges_duplicated_vertices(tmp_path):
     meshio.write(path, meshio.Mesh(pts, [("triangle", tris)]), binary=False)
     mesh = read_mesh(path)
     assert mesh.n_nodes == src.n_nodes and mesh.n_elements == src.n_elements
+    # the same points (STL stores float32: 1e-7) and each facet the source triangle, in order
+    key = (lambda a: sorted(map(tuple, np.round(a, 6).tolist())))
+    assert key(mesh.nodes) == key(src.nodes)
+    for got, want in zip(mesh.nodes[mesh.triangles], src.nodes[src.triangles]):
+        assert key(got) == key(want)
+    assert mesh.areas.sum() == pytest.approx(0.5, rel=1e-6)
     with pytest.raises(MeshError, match="not found"):
         read_mesh(tmp_path / "missing.obj")
 
