@@ -136,6 +136,13 @@ def test_every_output_matches_a_direct_solve(fmu_path, tmp_path):
         want = cosim.outputs(base, ref)
         for k, v in want.items():
             assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-6 * (1 + abs(v))), k
+        # the boat-frame outputs by their README definitions, from the direct solve's force
+        # and moment (not from the same output mapping): drive = Fx, side = Fy, heel_moment = -Mx
+        fx, fy = ref.force[0], ref.force[1]
+        assert got["drive"] == pytest.approx(fx, rel=1e-6) and got["side"] == pytest.approx(fy, rel=1e-6)
+        assert got["heel_moment"] == pytest.approx(-ref.moment[0], rel=1e-6)
+        assert got["ce_height"] == pytest.approx(-ref.moment[0] / fy, rel=1e-6)
+        assert got["Fx"] == pytest.approx(fx, rel=1e-6) and got["Mx"] == pytest.approx(ref.moment[0], rel=1e-6)
     slave.terminate()
     slave.freeInstance()
 

@@ -107,8 +107,10 @@ def direct_vpp(case, tws=6.5, twa=52.0, k=60000.0):
                                    f"flow.awa_deg={math.degrees(math.atan2(ay, ax))!r}",
                                    f"flow.heel_deg={heel!r}", "solver.tolerance=1e-10"]))
         assert r.converged, r.reason
-        return [(r.extra["drive"] - resistance(v)) / 600.0,
-                (r.extra["heel_moment"] - k * math.sin(math.radians(heel))) / 6000.0]
+        # drive = Fx and heeling moment = -Mx (README, boat frame), taken from the force and
+        # moment themselves rather than the derived outputs the co-simulation uses
+        drive, heel_moment = r.force[0], -r.moment[0]
+        return [(drive - resistance(v)) / 600.0, (heel_moment - k * math.sin(math.radians(heel))) / 6000.0]
 
     sol = root(imbalance, [3.0, 10.0], method="hybr", options={"xtol": 1e-8})  # a start away from the answer
     assert sol.success, sol.message

@@ -41,7 +41,7 @@ TESTS = {
     "materials": ["tests/test_orthotropic_strips.py", "tests/test_structure_orthotropic.py",
                   "tests/test_structure_physics.py"],
     "cables": ["tests/test_structure_more.py"],
-    "restraints": ["tests/test_structure_more.py", "tests/test_structure_physics.py"],
+    "restraints": ["tests/test_restraint_basis.py", "tests/test_structure_more.py", "tests/test_structure_physics.py"],
     "flow": ["tests/test_boat_frame.py", "tests/test_coupled.py", "tests/test_vlm.py"],
     "analysis": ["tests/test_analysis_semantics.py", "tests/test_boat_frame.py", "tests/test_coupled.py"],
     "cosim": ["tests/test_fmi_session.py", "tests/test_fmu.py", "-k", FMU_SUBSET],
@@ -156,6 +156,26 @@ def run_tests(root: Path, tests: list[str], timeout: float) -> tuple[str, float,
     return ("survived" if p.returncode == 0 else "killed"), time.time() - t, tail
 
 
+def report(rows: list[dict]) -> str:
+    """Markdown: per-module counts, then each survivor (a rerun row replaces its first run)."""
+    final = {}
+    for r in rows:
+        final[(r["module"], r["index"])] = r
+    lines = ["| module | mutants | killed (of which timeouts) | survived |", "|---|---|---|---|"]
+    for module in dict.fromkeys(r["module"] for r in final.values()):
+        mine = [r for r in final.values() if r["module"] == module]
+        killed = [r for r in mine if r["status"] != "survived"]
+        lines.append(f"| {module} | {len(mine)} | {len(killed)} ({sum(r['status'] == 'timeout' for r in mine)}) "
+                     f"| {len(mine) - len(killed)} |")
+    n = len(final)
+    k = sum(r["status"] != "survived" for r in final.values())
+    lines.append(f"| **all** | {n} | {k} ({100 * k / max(n, 1):.0f} %) | {n - k} |")
+    lines += ["", "Survivors:", ""]
+    lines += [f"- `{r['module']}.py:{r['line']}` {r['what']}: `{r['source'][:90]}`"
+              for r in final.values() if r["status"] == "survived"]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modules", nargs="*", default=list(TESTS))
@@ -167,8 +187,12 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="first run each module's tests unmutated")
     ap.add_argument("--rerun", metavar="RESULTS", help="run the survivors of an earlier results file again "
                     "(with the current tests) instead of sampling")
+    ap.add_argument("--report", metavar="RESULTS", help="print a markdown summary of a results file and stop")
     ap.add_argument("--list", metavar="MODULE", help="print the candidate mutations of MODULE and stop")
     args = ap.parse_args(argv)
+    if args.report:
+        print(report([json.loads(line) for line in open(args.report) if line.strip()]))
+        return 0
     if args.list:
         for c in candidates((ROOT / PACKAGE / f"{args.list}.py").read_text()):
             print(f"{args.list}.py:{c['line']}: {c['what']}  (node {c['index']})")
