@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from membrane_core import cosim, fmi
@@ -76,6 +77,42 @@ def test_every_input_check_refuses_and_names_the_input(inputs, words):
     # README "MembraneWing.fmu": AWS >= 0 (0 has no equilibrium), AWA in [-180, 180],
     # |heel| <= 89 (at 90 deg the rig lies in the water plane), every input finite
     assert words in cosim.check_inputs(cosim.Inputs(**inputs))
+
+
+def test_zero_wind_is_refused_as_having_no_equilibrium():
+    # README: AWS = 0 is in the declared range but has no equilibrium (nothing holds the shape)
+    assert "without wind" in cosim.check_inputs(cosim.Inputs(AWS=0.0, AWA=35.0))
+    assert "negative" in cosim.check_inputs(cosim.Inputs(AWS=-0.1, AWA=35.0))
+
+
+def test_port_tack_inputs_are_the_mirror_image_about_the_centreplane():
+    # y -> -y: AWA and heel change sign, so does every displacement's y component
+    m = cosim.mirrored(cosim.Inputs(AWS=8.0, AWA=-35.0, heel=-5.0,
+                                    displacements={"clew": (0.1, 0.2, 0.3), "head": (0.0, -0.4, 0.5)}))
+    assert (m.AWS, m.AWA, m.heel) == (8.0, 35.0, 5.0)
+    assert m.displacements == {"clew": (0.1, -0.2, 0.3), "head": (0.0, 0.4, 0.5)}
+
+
+def test_continuation_interpolates_the_inputs_linearly_in_halved_steps():
+    # a failed warm solve is retried through 2, 4, ... equal sub-steps from the previous
+    # inputs: the k-th of n sub-steps has the inputs previous + (k/n) (inputs - previous)
+    from types import SimpleNamespace
+
+    previous = cosim.Inputs(AWS=8.0, AWA=30.0, heel=0.0, displacements={"clew": (0.0, 0.0, 0.0)})
+    target = cosim.Inputs(AWS=10.0, AWA=40.0, heel=4.0, displacements={"clew": (0.4, -0.2, 0.0)})
+    seen = []
+
+    def run(step, x):
+        seen.append(step)
+        return SimpleNamespace(converged=len(seen) > 1, nodes=x)   # the 2-step try fails at once
+
+    cosim._continuation(target, previous, "x0", SimpleNamespace(converged=False), run, max_substeps=8)
+    got = [(s.AWS, s.AWA, s.heel, s.displacements["clew"]) for s in seen]
+    want = [(9.0, 35.0, 2.0, (0.2, -0.1, 0.0))] + [
+        (8.0 + 0.5 * k, 30.0 + 2.5 * k, 1.0 * k, (0.1 * k, -0.05 * k, 0.0)) for k in range(1, 5)]
+    assert len(got) == 5
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(np.r_[g[:3], g[3]], np.r_[w[:3], w[3]], rtol=1e-12, atol=1e-15)
 
 
 def test_the_edges_of_the_input_ranges_are_accepted():

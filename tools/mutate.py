@@ -185,8 +185,8 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=150.0, help="seconds per mutant; a timeout counts as killed")
     ap.add_argument("--out", default="mutation-results.jsonl")
     ap.add_argument("--check", action="store_true", help="first run each module's tests unmutated")
-    ap.add_argument("--rerun", metavar="RESULTS", help="run the survivors of an earlier results file again "
-                    "(with the current tests) instead of sampling")
+    ap.add_argument("--rerun", metavar="RESULTS", help="run the survivors and timeouts of an "
+                    "earlier results file again (current tests, --timeout) instead of sampling")
     ap.add_argument("--report", metavar="RESULTS", help="print a markdown summary of a results file and stop")
     ap.add_argument("--list", metavar="MODULE", help="print the candidate mutations of MODULE and stop")
     args = ap.parse_args(argv)
@@ -204,7 +204,7 @@ def main(argv=None) -> int:
         if args.rerun:
             survivors = [json.loads(line) for line in open(args.rerun) if line.strip()]
             for old in survivors:
-                if old["status"] != "survived":
+                if old["status"] not in ("survived", "timeout") or old.get("rerun"):
                     continue
                 module = old["module"]
                 path = root / PACKAGE / f"{module}.py"
