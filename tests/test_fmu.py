@@ -64,6 +64,14 @@ def test_model_description_is_valid_and_complete(fmu_path):
     assert (float(names["heel"].min), float(names["heel"].max)) == cosim.HEEL_RANGE == (-89.0, 89.0)
     units = {u.name: u for u in md.unitDefinitions}
     assert units["deg"].baseUnit.rad == 1 and math.isclose(units["deg"].baseUnit.factor, math.pi / 180)
+    # every unit by its SI definition (kg, m, s exponents)
+    si = {"m": (0, 1, 0), "m/s": (0, 1, -1), "N": (1, 1, -2), "N.m": (1, 2, -2), "N/m": (1, 0, -2),
+          "kg/m3": (1, -3, 0), "Pa": (1, -1, -2), "s": (0, 0, 1), "1": (0, 0, 0)}
+    for name, (kg, m, s_) in si.items():
+        if name in units:
+            b = units[name].baseUnit
+            assert (b.kg, b.m, b.s, b.factor) == (kg, m, s_, 1.0), name
+    assert {"m", "N", "N.m", "m/s"} <= set(units)
     assert len(md.outputs) == len(md.initialUnknowns) == sum(v.causality == "output" for v in md.modelVariables)
     assert md.defaultExperiment is not None and md.author and md.version and md.license
 
