@@ -119,3 +119,19 @@ def test_the_edges_of_the_input_ranges_are_accepted():
     for inputs in (dict(AWS=1e-3, AWA=180.0, heel=89.0), dict(AWS=8.0, AWA=-180.0, heel=-89.0),
                    dict(AWS=8.0, AWA=0.0, displacements={"clew": (0.1, -0.2, 0.0)})):
         assert cosim.check_inputs(cosim.Inputs(**inputs)) is None
+
+
+def test_every_parameter_check_names_the_parameter(model):
+    # README "MembraneWing.fmu": Ed and rho positive, max_iterations >= 1, max_step_time >= 0
+    # (0: no limit); the edges are accepted
+    ok = dict(model.values)
+    for name, value, words in (("Ed", 0.0, "Ed = 0.0"), ("rho", float("nan"), "rho = nan"),
+                               ("max_iterations", 0, "max_iterations = 0"),
+                               ("max_step_time", -1.0, "max_step_time = -1.0")):
+        model.values.update(ok)
+        model.values[name] = value
+        assert words in fmi._check_parameters(model), name
+    model.values.update(ok)
+    model.values.update({"max_iterations": 1, "max_step_time": 0.0, "Ed": 1e-6, "rho": 1e-6})
+    assert fmi._check_parameters(model) is None
+
