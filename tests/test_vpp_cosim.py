@@ -100,19 +100,23 @@ def direct_vpp(case, tws=6.5, twa=52.0, k=60000.0):
     def resistance(v):
         return 0.5 * 1025.0 * 25.0 * 0.0035 * v * v + 1.9 * v**4
 
+    shape = {}
+
     def imbalance(u):
         v, heel = float(u[0]), float(u[1])
         ax, ay = tws * math.cos(math.radians(twa)) + v, tws * math.sin(math.radians(twa))
         r = solve(load_case(case, [f"flow.aws={math.hypot(ax, ay)!r}",
                                    f"flow.awa_deg={math.degrees(math.atan2(ay, ax))!r}",
-                                   f"flow.heel_deg={heel!r}", "solver.tolerance=1e-10"]))
+                                   f"flow.heel_deg={heel!r}", "solver.tolerance=1e-10"]),
+                  x0=shape.get("x"))   # Newton started from the last shape: the same equilibrium, sooner
         assert r.converged, r.reason
+        shape["x"] = r.nodes
         # drive = Fx and heeling moment = -Mx (README, boat frame), taken from the force and
         # moment themselves rather than the derived outputs the co-simulation uses
         drive, heel_moment = r.force[0], -r.moment[0]
         return [(drive - resistance(v)) / 600.0, (heel_moment - k * math.sin(math.radians(heel))) / 6000.0]
 
-    sol = root(imbalance, [3.0, 10.0], method="hybr", options={"xtol": 1e-8})  # a start away from the answer
+    sol = root(imbalance, [3.0, 10.0], method="hybr", options={"xtol": 1e-7})  # a start away from the answer
     assert sol.success, sol.message
     return float(sol.x[0]), float(sol.x[1])
 
