@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from membrane_core import cosim, fmi
@@ -61,3 +62,76 @@ def test_inputs_out_of_range_name_the_input():
                          (cosim.Inputs(AWS=8.0, AWA=35.0, heel=89.5), "heel = 89.5")):
         assert word in cosim.check_inputs(inputs)
     assert cosim.check_inputs(cosim.Inputs(AWS=8.0, AWA=-180.0, heel=-89.0)) is None
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize("inputs, words", [
+    (dict(AWS=NAN, AWA=35.0), "AWS = nan"), (dict(AWS=8.0, AWA=NAN), "AWA = nan"),
+    (dict(AWS=8.0, AWA=35.0, heel=NAN), "heel = nan"), (dict(AWS=-1.0, AWA=35.0), "AWS = -1"),
+    (dict(AWS=8.0, AWA=-180.5), "AWA = -180.5"), (dict(AWS=8.0, AWA=35.0, heel=90.0), "heel = 90"),
+    (dict(AWS=8.0, AWA=35.0, heel=-90.0), "heel = -90"), (dict(AWS=8.0, AWA=35.0, heel=-89.5), "heel = -89.5"),
+    (dict(AWS=8.0, AWA=35.0, displacements={"clew": (0.0, NAN, 0.0)}), "clew.dy = nan")])
+def test_every_input_check_refuses_and_names_the_input(inputs, words):
+    # README "MembraneWing.fmu": AWS >= 0 (0 has no equilibrium), AWA in [-180, 180],
+    # |heel| <= 89 (at 90 deg the rig lies in the water plane), every input finite
+    assert words in cosim.check_inputs(cosim.Inputs(**inputs))
+
+
+def test_zero_wind_is_refused_as_having_no_equilibrium():
+    # README: AWS = 0 is in the declared range but has no equilibrium (nothing holds the shape)
+    assert "without wind" in cosim.check_inputs(cosim.Inputs(AWS=0.0, AWA=35.0))
+    assert "negative" in cosim.check_inputs(cosim.Inputs(AWS=-0.1, AWA=35.0))
+
+
+def test_port_tack_inputs_are_the_mirror_image_about_the_centreplane():
+    # y -> -y: AWA and heel change sign, so does every displacement's y component
+    m = cosim.mirrored(cosim.Inputs(AWS=8.0, AWA=-35.0, heel=-5.0,
+                                    displacements={"clew": (0.1, 0.2, 0.3), "head": (0.0, -0.4, 0.5)}))
+    assert (m.AWS, m.AWA, m.heel) == (8.0, 35.0, 5.0)
+    assert m.displacements == {"clew": (0.1, -0.2, 0.3), "head": (0.0, 0.4, 0.5)}
+
+
+def test_continuation_interpolates_the_inputs_linearly_in_halved_steps():
+    # a failed warm solve is retried through 2, 4, ... equal sub-steps from the previous
+    # inputs: the k-th of n sub-steps has the inputs previous + (k/n) (inputs - previous)
+    from types import SimpleNamespace
+
+    previous = cosim.Inputs(AWS=8.0, AWA=30.0, heel=0.0, displacements={"clew": (0.0, 0.0, 0.0)})
+    target = cosim.Inputs(AWS=10.0, AWA=40.0, heel=4.0, displacements={"clew": (0.4, -0.2, 0.0)})
+    seen = []
+
+    def run(step, x):
+        seen.append(step)
+        return SimpleNamespace(converged=len(seen) > 1, nodes=x)   # the 2-step try fails at once
+
+    cosim._continuation(target, previous, "x0", SimpleNamespace(converged=False), run, max_substeps=8)
+    got = [(s.AWS, s.AWA, s.heel, s.displacements["clew"]) for s in seen]
+    want = [(9.0, 35.0, 2.0, (0.2, -0.1, 0.0))] + [
+        (8.0 + 0.5 * k, 30.0 + 2.5 * k, 1.0 * k, (0.1 * k, -0.05 * k, 0.0)) for k in range(1, 5)]
+    assert len(got) == 5
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(np.r_[g[:3], g[3]], np.r_[w[:3], w[3]], rtol=1e-12, atol=1e-15)
+
+
+def test_the_edges_of_the_input_ranges_are_accepted():
+    for inputs in (dict(AWS=1e-3, AWA=180.0, heel=89.0), dict(AWS=8.0, AWA=-180.0, heel=-89.0),
+                   dict(AWS=8.0, AWA=0.0, displacements={"clew": (0.1, -0.2, 0.0)})):
+        assert cosim.check_inputs(cosim.Inputs(**inputs)) is None
+
+
+def test_every_parameter_check_names_the_parameter(model):
+    # README "MembraneWing.fmu": Ed and rho positive, max_iterations >= 1, max_step_time >= 0
+    # (0: no limit); the edges are accepted
+    ok = dict(model.values)
+    for name, value, words in (("Ed", 0.0, "Ed = 0.0"), ("rho", float("nan"), "rho = nan"),
+                               ("max_iterations", 0, "max_iterations = 0"),
+                               ("max_step_time", -1.0, "max_step_time = -1.0")):
+        model.values.update(ok)
+        model.values[name] = value
+        assert words in fmi._check_parameters(model), name
+    model.values.update(ok)
+    model.values.update({"max_iterations": 1, "max_step_time": 0.0, "Ed": 1e-6, "rho": 1e-6})
+    assert fmi._check_parameters(model) is None
+

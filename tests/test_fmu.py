@@ -55,12 +55,23 @@ def test_model_description_is_valid_and_complete(fmu_path):
         assert v.description, v.name
         if v.type == "Real" and v.name not in ("CL", "CDi", "wrinkled_fraction", "residual"):
             assert v.unit, v.name
-    assert names["AWA"].unit == "deg" and float(names["AWS"].min) == 0.0
+    assert names["AWA"].unit == "deg"
+    assert float(names["AWS"].min) == 0.0
+    # parameters: a stiffness or density at or below 1e-6 is refused by the declared min
+    assert float(names["Ed"].min) == 1e-6 and float(names["rho"].min) == 1e-6
     # the declared ranges are the accepted ones (membrane_core.cosim checks the same)
     assert (float(names["AWA"].min), float(names["AWA"].max)) == cosim.AWA_RANGE == (-180.0, 180.0)
     assert (float(names["heel"].min), float(names["heel"].max)) == cosim.HEEL_RANGE == (-89.0, 89.0)
     units = {u.name: u for u in md.unitDefinitions}
     assert units["deg"].baseUnit.rad == 1 and math.isclose(units["deg"].baseUnit.factor, math.pi / 180)
+    # every unit by its SI definition (kg, m, s exponents)
+    si = {"m": (0, 1, 0), "m/s": (0, 1, -1), "N": (1, 1, -2), "N.m": (1, 2, -2), "N/m": (1, 0, -2),
+          "kg/m3": (1, -3, 0), "Pa": (1, -1, -2), "s": (0, 0, 1), "1": (0, 0, 0)}
+    for name, (kg, m, s_) in si.items():
+        if name in units:
+            b = units[name].baseUnit
+            assert (b.kg, b.m, b.s, b.factor) == (kg, m, s_, 1.0), name
+    assert {"m", "N", "N.m", "m/s"} <= set(units)
     assert len(md.outputs) == len(md.initialUnknowns) == sum(v.causality == "output" for v in md.modelVariables)
     assert md.defaultExperiment is not None and md.author and md.version and md.license
 
@@ -133,6 +144,13 @@ def test_every_output_matches_a_direct_solve(fmu_path, tmp_path):
         want = cosim.outputs(base, ref)
         for k, v in want.items():
             assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-6 * (1 + abs(v))), k
+        # the boat-frame outputs by their README definitions, from the direct solve's force
+        # and moment (not from the same output mapping): drive = Fx, side = Fy, heel_moment = -Mx
+        fx, fy = ref.force[0], ref.force[1]
+        assert got["drive"] == pytest.approx(fx, rel=1e-6) and got["side"] == pytest.approx(fy, rel=1e-6)
+        assert got["heel_moment"] == pytest.approx(-ref.moment[0], rel=1e-6)
+        assert got["ce_height"] == pytest.approx(-ref.moment[0] / fy, rel=1e-6)
+        assert got["Fx"] == pytest.approx(fx, rel=1e-6) and got["Mx"] == pytest.approx(ref.moment[0], rel=1e-6)
     slave.terminate()
     slave.freeInstance()
 
@@ -183,7 +201,8 @@ def test_two_instances_are_independent(fmu_path, tmp_path):
 
 
 @pytest.mark.parametrize("name, value", [("AWS", float("nan")), ("AWS", -2.0), ("AWA", 360.0), ("AWA", 1e9),
-                                         ("AWA", -180.5), ("heel", 89.5)])
+                                         ("AWA", -180.5), ("heel", 89.5), ("heel", 90.0), ("heel", -90.0),
+                                         ("heel", float("nan"))])
 def test_value_outside_the_declared_range_is_refused(fmu_path, tmp_path, name, value):
     # FMI 2.0: a value outside [min, max] of modelDescription.xml is a master mistake:
     # fmi2Error, the value is not taken, and the instance goes on
@@ -418,7 +437,12 @@ def test_repeated_loads_in_fresh_processes_exit_cleanly(fmu_path, tmp_path):
 
 def test_cross_check_reference_result(tmp_path):
     # FMI cross-check artefacts in fmu_src/: the default FMU driven through the input file
-    # must reproduce the checked-in reference (fmpy.util.validate_result: no outliers).
+    # must reproduce the checked-in reference. The reference is not the FMU's own output: it
+    # comes from cold direct solves through membrane_core.analysis at tolerance 1e-10
+    # (fmu_src/make_reference.py). Band: 1e-4 of each value (the two paths differ only by
+    # the solver tolerance and the warm start: 1e-7 relative measured; a 1 % force error
+    # fails by a factor 100),
+    # and one element of 100 for wrinkled_fraction (a count of elements).
     from fmpy.util import read_csv, validate_result
 
     here = Path(__file__).parents[1] / "fmu_src"
@@ -428,10 +452,38 @@ def test_cross_check_reference_result(tmp_path):
     finally:
         sys.path.remove(str(here))
     opts = dict(line.split(",") for line in (here / "MembraneWing_ref.opt").read_text().splitlines() if line.strip())
-    assert float(opts["StopTime"]) == 10.0
+    assert float(opts["StopTime"]) == make_reference.STOP_TIME == 10.0
     result = make_reference.simulate(build("mainsail", tmp_path / "MembraneWing.fmu"))
     reference = read_csv(here / "MembraneWing_ref.csv")
-    assert validate_result(result, reference, stop_time=float(opts["StopTime"])) == 0
+    assert len(result) == len(reference) == 11
+    np.testing.assert_allclose(result["time"], reference["time"])
+    for name in make_reference.OUTPUTS:
+        got, want = np.asarray(result[name]), np.asarray(reference[name])
+        if name == "wrinkled_fraction":
+            np.testing.assert_allclose(got, want, rtol=0, atol=0.011, err_msg=name)
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-9 * np.abs(want).max(), err_msg=name)
+    assert validate_result(result, reference, stop_time=float(opts["StopTime"])) == 0  # fmpy's own check
+
+
+def test_cross_check_reference_rows_are_the_direct_solves_at_the_right_inputs():
+    # the row at t = 1 s holds the equilibrium for the inputs at t = 0 (fmpy applies inputs
+    # at a step's start and records its end): rows 0 and 1 equal, and row 3 is the
+    # solve at the input file's t = 2 s (AWS 8, AWA 36) -- spot-checked by a fresh solve
+    here = Path(__file__).parents[1] / "fmu_src"
+    sys.path.insert(0, str(here))
+    try:
+        import make_reference
+    finally:
+        sys.path.remove(str(here))
+    from fmpy.util import read_csv
+
+    reference = read_csv(here / "MembraneWing_ref.csv")
+    assert reference["lift"][0] == reference["lift"][1]
+    assert make_reference.inputs_at(make_reference.input_table(), 2.0)["AWA"] == 36.0
+    fresh = make_reference.direct_outputs(8.0, 36.0, {})
+    for name in ("lift", "drive", "side", "heel_moment", "clew.Fx"):
+        assert reference[name][3] == pytest.approx(fresh[name], rel=1e-9), name
 
 
 def test_quick_start_summary_script(tmp_path):
