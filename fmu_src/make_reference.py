@@ -48,7 +48,7 @@ def direct_outputs(aws: float, awa: float, displacements: dict[str, float]) -> d
     if not r.converged:
         raise RuntimeError(f"direct solve at AWS {aws}, AWA {awa} did not converge: {r.reason}")
     out = {"lift": r.lift, "drag": r.drag, "CL": r.CL, "CDi": r.CDi,
-           "leech_line.tension": r.cable_tension["leech_line"], "stress_max": r.stress["max_principal"],
+           "leech_line.tension": r.cable_tension["leech_line"], "stress_max": r.stress["max_principal_p99"],
            "wrinkled_fraction": r.wrinkled_fraction}
     out.update({k: r.extra[k] for k in ("drive", "side", "heel_moment", "ce_height")})
     for group in ("clew", "head", "tack", "luff"):
