@@ -237,17 +237,23 @@ def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_f
         cols.extend([np.array([p, q])])
         vals.extend([np.array([-weight, weight])])
 
-    for p in range(n):
-        nb = nbr_b[start[p]:start[p + 1]]
-        if on_plane[p]:
-            nb = nb[on_plane[nb]]
-        if not len(nb):
-            continue
-        d = x[nb] - x[p]
-        c = d @ t[p] / np.linalg.norm(d, axis=1)
-        k = int(np.argmin(c) if is_te[p] else np.argmax(c))
-        if abs(c[k]) > _DOWNSTREAM_COS:
-            move(p, int(nb[k]), -_CHORD_SHIFT if is_te[p] else _CHORD_SHIFT)
+    # every node's most nearly downstream neighbour (upstream for trailing-edge nodes), all
+    # nodes at once: the directed edges p -> q sorted by p, then by the cosine (ties keep
+    # the neighbour order, as argmax would), the first edge of each node wins
+    d = x[nbr_b] - x[nbr_a]
+    c = np.einsum("ij,ij->i", d, t[nbr_a]) / np.linalg.norm(d, axis=1)
+    allowed = ~on_plane[nbr_a] | on_plane[nbr_b]        # nodes in a mirror plane stay in it
+    key = np.where(allowed, np.where(is_te[nbr_a], c, -c), np.inf)
+    first = np.lexsort((key, nbr_a))
+    has = start[:-1] < start[1:]
+    win = first[start[:-1][has]]
+    p_win, q_win, c_win = nbr_a[win], nbr_b[win], c[win]
+    ok = allowed[win] & (np.abs(c_win) > _DOWNSTREAM_COS)
+    p_win, q_win = p_win[ok], q_win[ok]
+    w = np.where(is_te[p_win], -_CHORD_SHIFT, _CHORD_SHIFT)
+    rows.extend([p_win, p_win])
+    cols.extend([p_win, q_win])
+    vals.extend([-w, w])
     # free side edges: boundary segments roughly along the flow that shed no wake
     te_keys = set(map(tuple, np.sort(te_sides, axis=1).tolist()))
     side_edge: dict[int, np.ndarray] = {}
