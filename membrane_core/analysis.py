@@ -1,12 +1,13 @@
 """Solve a case: the single entry point behind the CLI, the Python API and the FMU."""
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import replace
 
 import numpy as np
 
 from . import vlm
-from .case import Case, CaseError, build_mesh, reference_values
+from .case import Case, CaseError, FlowSpec, build_mesh, reference_values
 from .coupled import AeroelasticModel, CoupledResult, solve_coupled
 from .flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
 from .mesh import MeshError
@@ -151,17 +152,71 @@ def material_for(case: Case, mesh):
     return replace(case, material=replace(mat, Ed=mat.aeroelastic_number * q * chord))
 
 
-def build_aeroelastic(case: Case, mesh=None) -> tuple[AeroelasticModel, object]:
+# Models built for recent cases, by the case with its flow removed (heel kept): the mesh,
+# the structural model and the lattice topology do not change with the wind, so a
+# sequence of solves of one case (FMU steps, a sweep's chain) builds them once. The
+# quarter-chord map follows the flow direction and is rebuilt for every solve.
+_MODELS: OrderedDict[str, tuple] = OrderedDict()
+_MODELS_KEPT = 4
+
+
+def _without_flow(case: Case) -> str:
+    """A key for everything of a case except its onset (the heel rotates the rig: kept)."""
+    key = repr(replace(case, flow=FlowSpec(heel_deg=case.flow.heel_deg)))
+    ms = case.mesh
+    if ms.file is not None:     # a mesh file edited between two solves is read again
+        path = ms.file if ms.file.is_absolute() else case.base_dir / ms.file
+        try:
+            key += repr(path.stat().st_mtime_ns)
+        except OSError:
+            pass
+    return key
+
+
+def clear_model_cache() -> None:
+    """Forget the cached models (the next build starts from the case)."""
+    _MODELS.clear()
+
+
+def _cached(key: str, build):
+    if key in _MODELS:
+        _MODELS.move_to_end(key)
+        return _MODELS[key]
+    value = build()
+    _MODELS[key] = value
+    while len(_MODELS) > _MODELS_KEPT:
+        _MODELS.popitem(last=False)
+    return value
+
+
+def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[AeroelasticModel, object]:
+    """The coupled model of a case and its mesh. With cache (and no mesh given) the mesh,
+    structural model and lattice topology of an earlier case that differs only in its
+    flow are reused; the result is the same as a fresh build."""
+    cache = cache and mesh is None
+    if cache:
+        mesh = _cached("mesh " + _without_flow(case), lambda: build_mesh(case))
     mesh = mesh if mesh is not None else build_mesh(case)
     case = material_for(case, mesh)
     case, mesh = rig_for(case, mesh)
-    try:
-        structure = build_structure(case, mesh)
-    except StructureError as exc:
-        raise CaseError(f"{case.source}: {exc}") from None
-    onset = onset_for(case)
+
+    def build():
+        try:
+            structure = build_structure(case, mesh)
+        except StructureError as exc:
+            raise CaseError(f"{case.source}: {exc}") from None
+        return mesh, structure, lattice_for(case, mesh, onset_for(case))
+
+    if cache:
+        mesh, structure, lattice = _cached("model " + _without_flow(case), build)
+        onset = onset_for(case)
+        check_images(case, onset)
+        lattice = vlm.with_flow(lattice, mesh, onset.velocity(mesh.nodes))
+    else:
+        mesh, structure, lattice = build()
+        onset = onset_for(case)
     _, chord = reference_values(case, mesh)
-    model = AeroelasticModel(structure=structure, lattice=lattice_for(case, mesh, onset), onset=onset, rho=case.flow.rho,
+    model = AeroelasticModel(structure=structure, lattice=lattice, onset=onset, rho=case.flow.rho,
                              aero_stiffness=case.solver.aero_stiffness,
                              geometry_tolerance=1e-3 * case.solver.tolerance * chord)
     return model, mesh

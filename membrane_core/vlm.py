@@ -27,7 +27,7 @@ Two lattices (`Lattice.kind`, docs/vlm.md):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
@@ -141,12 +141,7 @@ def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: st
                         f"known sets: {', '.join(sorted(mesh.node_sets))}")
     mirrors = mirrors_for(symmetry, water_plane_z)
     x = mesh.nodes
-    tol = 1e-9 * float(np.ptp(x, axis=0).max())
-    on_plane = np.zeros(mesh.n_nodes, bool)
-    for mi in mirrors:
-        if mi.odd:
-            image = x * np.asarray(mi.scale) + np.asarray(mi.offset)
-            on_plane |= np.linalg.norm(image - x, axis=1) <= tol
+    on_plane = _on_plane(x, mirrors)
     edges = mesh.edges
     n_edges = len(edges)
     valence = mesh.edge_valence
@@ -202,6 +197,29 @@ def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: st
                                      seg_free, te_sides, on_plane)
     return Lattice(mesh.triangles, seg_nodes, seg_elem, seg_sign, seg_free, te_nodes, leg_elem, leg_sign,
                    te_sides, te_elem, mirrors, kind, node_map)
+
+
+def _on_plane(x: np.ndarray, mirrors: tuple[Mirror, ...]) -> np.ndarray:
+    """(n,) True for the nodes that lie in an odd mirror plane (their own image)."""
+    tol = 1e-9 * float(np.ptp(x, axis=0).max())
+    on_plane = np.zeros(len(x), bool)
+    for mi in mirrors:
+        if mi.odd:
+            image = x * np.asarray(mi.scale) + np.asarray(mi.offset)
+            on_plane |= np.linalg.norm(image - x, axis=1) <= tol
+    return on_plane
+
+
+def with_flow(lattice: Lattice, mesh: Mesh, flow: np.ndarray) -> Lattice:
+    """The lattice of the same mesh in another onset flow (n, 3) or (3,) m/s: the topology
+    is kept and only the quarter-chord map, which follows the flow direction, is rebuilt;
+    the result equals build_lattice's for that flow."""
+    if lattice.kind != "quarter-chord":
+        return lattice
+    node_map = quarter_chord_map(mesh, np.broadcast_to(np.asarray(flow, float), mesh.nodes.shape),
+                                 lattice.seg_nodes, lattice.seg_free, lattice.te_sides,
+                                 _on_plane(mesh.nodes, lattice.mirrors))
+    return replace(lattice, node_map=node_map)
 
 
 def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_free: np.ndarray,

@@ -62,3 +62,46 @@ def test_vectorised_quarter_chord_map_equals_the_node_loop(name, opts):
     assert np.allclose(W.sum(axis=1), 1.0)
     assert np.allclose(np.abs(W[side] - ref[side]).sum(axis=1), 0.5)
     assert len(side) < 0.25 * mesh.n_nodes
+
+
+def test_cached_model_equals_a_fresh_build_after_awa_and_heel_changes():
+    """The second and later builds reuse the mesh, structure and lattice topology of a case
+    that differs only in its wind; every array a solve reads must equal a fresh build's."""
+    analysis.clear_model_cache()
+    opts = ["mesh.divisions=[8]"]
+    analysis.build_aeroelastic(load_case("mainsail", opts))
+    # AWA 120 deg turns the flow enough to pick other downstream neighbours (another W)
+    for change in (["flow.awa_deg=36"], ["flow.awa_deg=36", "flow.heel_deg=10"], ["flow.aws=9"],
+                   ["flow.awa_deg=120"]):
+        case = load_case("mainsail", opts + change)
+        cached, _ = analysis.build_aeroelastic(case)
+        fresh, _ = analysis.build_aeroelastic(case, cache=False)
+        assert np.array_equal(cached.structure.mesh.nodes, fresh.structure.mesh.nodes)
+        assert np.array_equal(cached.structure.restraints.T.toarray(), fresh.structure.restraints.T.toarray())
+        assert np.array_equal(cached.structure.material.Ed, fresh.structure.material.Ed)
+        assert (cached.lattice.node_map != fresh.lattice.node_map).nnz == 0
+        assert np.array_equal(cached.lattice.seg_nodes, fresh.lattice.seg_nodes)
+        assert np.array_equal(cached.onset.reference_velocity, fresh.onset.reference_velocity)
+        x = cached.structure.mesh.nodes
+        assert np.array_equal(vlm.influence(cached.lattice, x, cached.onset),
+                              vlm.influence(fresh.lattice, x, fresh.onset))
+    # the heel rotates the rig: the upright and heeled models must differ
+    upright, _ = analysis.build_aeroelastic(load_case("mainsail", opts))
+    heeled, _ = analysis.build_aeroelastic(load_case("mainsail", opts + ["flow.heel_deg=10"]))
+    assert not np.allclose(upright.structure.mesh.nodes, heeled.structure.mesh.nodes)
+
+
+def test_cached_solve_equals_a_fresh_solve():
+    """A warm FMU-like sequence solved through the cache gives the solve of a fresh build
+    to the last bit (the same arrays go into the same arithmetic)."""
+    from membrane_core.coupled import solve_coupled
+    analysis.clear_model_cache()
+    opts = ["mesh.divisions=[8]"]
+    first = analysis.solve(load_case("mainsail", opts))
+    case = load_case("mainsail", opts + ["flow.awa_deg=36"])
+    via_cache = analysis.solve(case, x0=first.nodes)
+    fresh_model, _ = analysis.build_aeroelastic(case, cache=False)
+    fresh = solve_coupled(fresh_model, x0=first.nodes)
+    assert via_cache.converged and fresh.converged
+    assert np.array_equal(via_cache.nodes, fresh.structure.positions)
+    assert via_cache.force == tuple(fresh.aero.force)
