@@ -6,6 +6,9 @@ The FMU holds:
                                     solver in a worker process per instance;
   resources/MembraneWing.py         that worker (fmu_src/MembraneWing.py), with a copy of
                                     membrane_core and the case file (case.toml) beside it;
+  resources/numba_cache/            the numba kernels compiled at build time, loaded by a
+                                    first initialisation on the same kind of machine
+                                    (same numba, Python and CPU; elsewhere they compile);
   modelDescription.xml              written here from membrane_core.fmi.variables_for.
 
 The worker runs in the Python that builds the FMU (its path is compiled into the layer;
@@ -138,6 +141,29 @@ def compile_layer(guid: str, python: str, output: Path) -> None:
         raise BuildError(f"compiling the native layer in {NATIVE} failed ({cmd[0]}): {proc.stderr.strip()[-2000:]}")
 
 
+# A small rigid solve and a small coupled solve call every kernel with the argument
+# types of the FMU's solves, so compiling them fills the cache with all it will need.
+_COMPILE_SNIPPET = ("from membrane_core.analysis import solve, solve_rigid; from membrane_core.case import load_case;"
+                    "solve_rigid(load_case('arrow-wing')); solve(load_case('triangular-sail', ['mesh.divisions=[4]']))")
+
+
+def compile_kernels(resources: Path) -> None:
+    """Compile the numba kernels of the staged membrane_core into resources/numba_cache
+    (keyed by the content of kernels.py; numba keys each entry by its own version, the
+    Python version and the CPU): a first initialisation on this kind of machine then
+    loads them instead of compiling for seconds (membrane_core.kernels)."""
+    with tempfile.TemporaryDirectory(prefix="membrane_wing_kernels_") as tmp:
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(XDG_CACHE_HOME=tmp, PYTHONPATH=str(resources))
+        out = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], cwd=resources, env=env,
+                             capture_output=True, text=True, timeout=600)
+        if out.returncode != 0:
+            raise BuildError(f"compiling the kernels failed: {out.stderr.strip()[-2000:]}")
+        compiled = Path(tmp) / "membrane-wing" / "numba"
+        for folder in compiled.iterdir():
+            shutil.copytree(folder, resources / "numba_cache" / folder.name)
+
+
 def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") -> Path:
     """Build the FMU for a case (file or built-in name) and validate it. Returns its path."""
     try:
@@ -167,6 +193,7 @@ def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") 
             shutil.copy2(src, res / data.mesh.file.name)
             text = text.replace(str(data.mesh.file), data.mesh.file.name)
         (res / "case.toml").write_text(text)
+        compile_kernels(res)
         (stage / "modelDescription.xml").write_bytes(model_description(variables_for(data), guid))
         compile_layer(guid, sys.executable, stage / "binaries" / "linux64" / f"{MODEL}.so")
         tmp_fmu = output.with_name(output.name + ".part")

@@ -17,6 +17,23 @@ from pathlib import Path
 import numpy as np
 
 
+def _seed_from_shipped(cache: Path, shipped: Path) -> None:
+    """Copy kernels compiled ahead of time (an FMU ships them in resources/numba_cache,
+    fmu_build.py) into an empty user cache. numba's index inside keys each entry by numba
+    version, Python version and CPU, so on another machine they are ignored and the
+    kernels compile as usual."""
+    if not shipped.is_dir() or (cache.is_dir() and any(cache.glob("*.nbi"))):
+        return
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        for f in shipped.glob("*.nb?"):
+            tmp = cache / (f.name + f".{os.getpid()}.part")
+            tmp.write_bytes(f.read_bytes())
+            tmp.replace(cache / f.name)       # atomic: a second instance starting alongside is safe
+    except OSError:                           # no writable cache: numba's own fallbacks apply
+        return
+
+
 def _install_content_addressed_cache() -> None:
     """Put a cache locator keyed by this file's content into numba's search list, just
     after the NUMBA_CACHE_DIR one. Only functions defined in this file use it."""
@@ -39,12 +56,18 @@ def _install_content_addressed_cache() -> None:
         def get_cache_path(self):
             return self._cache_path
 
+        def get_source_stamp(self):
+            # the content, not the file's time and size: an extracted FMU has new file
+            # times, and kernels compiled for the same content stay valid
+            return digest
+
         @classmethod
         def from_function(cls, py_func, py_file):
             if os.path.abspath(py_file) != here:
                 return None
             return super().from_function(py_func, py_file)
 
+    _seed_from_shipped(root / digest, Path(here).parent.parent / "numba_cache" / digest)
     classes = impl._locator_classes
     if not any(c.__name__ == "ContentAddressedLocator" for c in classes):
         classes.insert(1, ContentAddressedLocator)
