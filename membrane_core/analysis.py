@@ -222,6 +222,22 @@ def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[Aer
     return model, mesh
 
 
+_BLAS = None
+
+
+def one_blas_thread():
+    """Context: the dense linear algebra of a coupled solve on one BLAS thread. Its
+    matrices (influence matrix, dense tangent: up to a few thousand rows) gain little from
+    threads, and on a shared machine a thread pool costs more than it gains (measured on
+    2 busy cores: LU of 1024 x 1024 0.12 s with the default threads, 0.05 s with one). The
+    same thread count also gives the same rounding as a sweep and the FMU worker."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+        _BLAS = ThreadpoolController()       # scanning the loaded libraries costs ~2 ms: once
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
           warm_iterations: int | None = None) -> Result:
     """Solve a case: rigid=True freezes the shape (pure aerodynamics); a case with
@@ -234,7 +250,8 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
     if not case.aero.enabled:
         return solve_structure_case(case, x0)
     model, mesh = build_aeroelastic(case)
-    out: CoupledResult = solve_coupled(model, x0, warm_iterations=warm_iterations)
+    with one_blas_thread():
+        out: CoupledResult = solve_coupled(model, x0, warm_iterations=warm_iterations)
     sr = out.structure
     ed = float(np.mean(model.structure.material.Ed)) if hasattr(model.structure.material, "Ed") else None
     area, chord = reference_values(case, mesh)

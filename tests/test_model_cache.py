@@ -101,7 +101,8 @@ def test_cached_solve_equals_a_fresh_solve():
     case = load_case("mainsail", opts + ["flow.awa_deg=36"])
     via_cache = analysis.solve(case, x0=first.nodes)
     fresh_model, _ = analysis.build_aeroelastic(case, cache=False)
-    fresh = solve_coupled(fresh_model, x0=first.nodes)
+    with analysis.one_blas_thread():
+        fresh = solve_coupled(fresh_model, x0=first.nodes)
     assert via_cache.converged and fresh.converged
     assert np.array_equal(via_cache.nodes, fresh.structure.positions)
     assert via_cache.force == tuple(fresh.aero.force)
