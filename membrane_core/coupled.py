@@ -110,6 +110,14 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
     as the element normals turn (midpoint velocities frozen, dA/dx omitted). With the
     restraint map T (3n, k): T^T D A^-1 B T (k, k), the products taken on the sparse
     factors (T^T D and B T) so that only one sparse-times-dense product is formed."""
+    D, B = lattice_jacobian_factors(model, x, sol, T)
+    return D @ scipy.linalg.lu_solve(sol.factors, B.toarray(), check_finite=False)
+
+
+def lattice_jacobian_factors(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution,
+                             T: sp.spmatrix | None = None) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """The sparse factors D (3n, m) and B (m, 3n) of the lattice part D A^-1 B
+    (aero_jacobian_lattice_part); with T: T^T D (k, m) and B T (m, k)."""
     lat = model.lattice
     tri = lat.triangles
     m, n = lat.n_elements, x.shape[0]
@@ -134,8 +142,7 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
             vals.append(g[:, k])
     B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, 3 * n))
     if T is not None:
-        B = B @ T
-    G = scipy.linalg.lu_solve(sol.factors, B.toarray(), check_finite=False)   # (m, 3n) or (m, k)
+        B = (B @ T).tocsr()
     # D: d f_node / d Gamma (sparse). Segment force F_s = gamma_s g_s, g_s = rho V_s x l_s.
     a, b = xv[lat.seg_nodes[:, 0]], xv[lat.seg_nodes[:, 1]]
     g = model.rho * np.cross(sol.midpoint_velocity, b - a)                  # (s, 3)
@@ -168,7 +175,7 @@ def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.
     D = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, m))
     if T is not None:
         D = (T.T @ D).tocsr()
-    return D @ G
+    return D, B
 
 
 def lattice_load_stiffness(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution) -> np.ndarray:
@@ -245,6 +252,89 @@ def aero_load_stiffness(model: AeroelasticModel, st: StructuralModel, sol: vlm.V
     return K if W is None else (W.T @ K @ W).tocsr()
 
 
+class LatticeTangent:
+    """The reduced 'full' tangent J = K - D A^-1 B (k, k), N/m, kept in its parts: K the
+    sparse structural and load stiffness, D (k, m) and B (m, k) the sparse lattice factors
+    (D scaled by the load factor), A the influence matrix by its LU factors.
+
+    newton() calls factor(shift). With no shift (plain Newton) the step solves J by GMRES,
+    right-preconditioned by the sparse LU of K: a product with J costs two sparse products
+    and one triangular solve with A's factors, O(m^2), where forming J costs the m x k
+    solve A^-1 B and a dense LU of J, O(m^2 k + k^3). The Krylov solve must reach
+    KRYLOV_RTOL on J itself (the true linear residual), else - and whenever a shift is
+    asked for (pseudo-transient steps) or K is singular - the step falls back to the
+    dense J, the same matrix and LU as before. Newton's convergence test stays on the
+    true nonlinear residual either way."""
+
+    KRYLOV_RTOL = 1e-11
+    KRYLOV_MAXITER = 120
+
+    def __init__(self, K: sp.csr_matrix, D: sp.csr_matrix, B: sp.csr_matrix, factors: tuple):
+        self.K, self.D, self.B, self.factors = K, D, B, factors
+        self.shape = K.shape
+        self._dense = None
+        self.krylov_iterations = 0
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        return self.K @ v - self.D @ scipy.linalg.lu_solve(self.factors, self.B @ v, check_finite=False)
+
+    def toarray(self) -> np.ndarray:
+        if self._dense is None:
+            self._dense = self.K.toarray() - self.D @ scipy.linalg.lu_solve(self.factors, self.B.toarray(),
+                                                                           check_finite=False)
+        return self._dense
+
+    def __array__(self, dtype=None, copy=None):
+        return self.toarray() if dtype is None else self.toarray().astype(dtype)
+
+    def diagonal(self) -> np.ndarray:
+        return np.diag(self.toarray())
+
+    def factor(self, shift: float):
+        """solve(b) -> (J + shift I)^-1 b; newton._Singular when it is singular."""
+        from .newton import _factor
+        if shift:
+            return _factor(self.toarray(), shift)
+        try:
+            lu = sp.linalg.splu(self.K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
+                                options={"SymmetricMode": True})
+        except RuntimeError:
+            return _factor(self.toarray(), 0.0)
+        dense_solve = None
+
+        def solve(b: np.ndarray) -> np.ndarray:
+            nonlocal dense_solve
+            if dense_solve is None:
+                x = self._krylov(lu, b)
+                if x is not None:
+                    return x
+                dense_solve = _factor(self.toarray(), 0.0)
+            return dense_solve(b)
+        return solve
+
+    def _krylov(self, lu, b: np.ndarray) -> np.ndarray | None:
+        """GMRES on J P^-1 y = b, x = P^-1 y (P = K): the residual GMRES minimises is J's own."""
+        n = self.shape[0]
+        bnorm = float(np.linalg.norm(b))
+        if bnorm == 0.0:
+            return np.zeros(n)
+        op = sp.linalg.LinearOperator((n, n), matvec=lambda y: self.matvec(lu.solve(y)), dtype=float)
+        count = [0]
+
+        def callback(_):
+            count[0] += 1
+        y, info = sp.linalg.gmres(op, b, rtol=self.KRYLOV_RTOL, atol=0.0, restart=self.KRYLOV_MAXITER,
+                                  maxiter=1, callback=callback, callback_type="pr_norm")
+        self.krylov_iterations += count[0]
+        x = lu.solve(y)
+        if not np.all(np.isfinite(x)):
+            return None
+        if np.linalg.norm(self.matvec(x) - b) > 1e2 * self.KRYLOV_RTOL * bnorm:
+            log.debug("Krylov step did not converge in %d iterations; dense tangent", count[0])
+            return None
+        return x
+
+
 def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache):
     """residual_and_tangent(q) for newton(): (r_q, K_q, f_ref)."""
     st = model.structure
@@ -277,7 +367,8 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache
             K_q = (TT @ K @ T).tocsr()
             if kind != "full":
                 return K_q
-            return K_q.toarray() - lam * aero_jacobian_lattice_part(model, x, sol, T)   # T^T J T, dense
+            D, B = lattice_jacobian_factors(model, x, sol, T)
+            return LatticeTangent(K_q, (lam * D).tocsr(), B, sol.factors)             # T^T J T
 
         f_ref = max(float(np.linalg.norm(f_ext)), float(np.linalg.norm(f_int)), force_floor)
         return TT @ r_x, tangent, f_ref
@@ -348,7 +439,8 @@ def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: _Influe
     """Stability of the coupled equilibrium q at load factor lam from its reduced tangent
     (with the case's aerodynamic stiffness; `full` is the complete linearisation)."""
     K = coupled_residual(model, lam, cache)(q)[1]
-    return assess(K() if callable(K) else K)
+    K = K() if callable(K) else K
+    return assess(K.toarray() if isinstance(K, LatticeTangent) else K)
 
 
 def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load_steps: int | None = None,

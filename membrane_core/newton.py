@@ -159,10 +159,13 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
         it += 1
         if callable(K):  # a lazy tangent: formed only when a step needs it
             K = K()
-        diag = np.abs(K.diagonal()) if sp.issparse(K) else np.abs(np.diag(K))
-        shift = c * float(diag.mean()) if c > 0 else 0.0
+        shift = 0.0
+        if c > 0:
+            diag = np.abs(K.diagonal()) if sp.issparse(K) or hasattr(K, "factor") else np.abs(np.diag(K))
+            shift = c * float(diag.mean())
         try:
-            solve = _factor(K, shift)
+            # a tangent kept in parts (coupled.LatticeTangent) factors itself
+            solve = K.factor(shift) if hasattr(K, "factor") else _factor(K, shift)
         except _Singular as exc:
             if c > 0 and c < 1e6:
                 c *= 10.0
