@@ -91,35 +91,9 @@ _CORE = 1e-10
 
 
 @njit(cache=True, fastmath=_FAST, inline="always")
-def _segment(px, py, pz, ax, ay, az, bx, by, bz, core):
-    """Velocity at p of a unit-strength straight vortex from a to b (Katz & Plotkin 2001,
-    eq. 10.115) with a finite core of radius core * |b - a|: at distance h from the line
-    the 1/h^2 factor becomes 1/sqrt(h^4 + r_c^4) (the n = 2 core of Vatistas et al.,
-    Exp. Fluids 11, 1991), so the velocity stays below 1/(2 sqrt(2) pi r_c) and is the
-    Biot-Savart value to 0.7 % beyond 3 r_c. Returns (vx, vy, vz), 1/m."""
-    r1x, r1y, r1z = px - ax, py - ay, pz - az
-    r2x, r2y, r2z = px - bx, py - by, pz - bz
-    cx = r1y * r2z - r1z * r2y
-    cy = r1z * r2x - r1x * r2z
-    cz = r1x * r2y - r1y * r2x
-    c2 = cx * cx + cy * cy + cz * cz
-    r0x, r0y, r0z = bx - ax, by - ay, bz - az
-    l2 = r0x * r0x + r0y * r0y + r0z * r0z
-    if c2 <= (_CORE * l2) ** 2:
-        return 0.0, 0.0, 0.0
-    r1 = np.sqrt(r1x * r1x + r1y * r1y + r1z * r1z)
-    r2 = np.sqrt(r2x * r2x + r2y * r2y + r2z * r2z)
-    rc2 = core * l2 * core * l2                 # (r_c |b - a|)^2, r_c = core |b - a|
-    rc4 = rc2 * rc2
-    k = (r0x * (r1x / r1 - r2x / r2) + r0y * (r1y / r1 - r2y / r2) + r0z * (r1z / r1 - r2z / r2)) / (
-        _FOUR_PI * np.sqrt(c2 * c2 + rc4))
-    return k * cx, k * cy, k * cz
-
-
-@njit(cache=True, fastmath=_FAST, inline="always")
 def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
     """Velocity at p of a unit-strength vortex from a to infinity along unit u, with a
-    core of radius rc (m) as in _segment, 1/m."""
+    core of radius rc (m) as in _segment_at, 1/m."""
     rx, ry, rz = px - ax, py - ay, pz - az
     cx = uy * rz - uz * ry
     cy = uz * rx - ux * rz
@@ -133,28 +107,86 @@ def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
     return k * cx, k * cy, k * cz
 
 
+@njit(cache=True, fastmath=_FAST)
+def _segment_constants(nodes, seg_ends, core):
+    """Per segment (s, 5): r0 = b - a, the self-induction threshold (_CORE |r0|^2)^2 and
+    the core term (r_c |r0|)^4 of _segment_at, which depend on the segment alone."""
+    ns = seg_ends.shape[0]
+    out = np.empty((ns, 5))
+    for j in range(ns):
+        a, b = seg_ends[j, 0], seg_ends[j, 1]
+        r0x, r0y, r0z = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
+        l2 = r0x * r0x + r0y * r0y + r0z * r0z
+        rc2 = core * l2 * core * l2
+        out[j, 0], out[j, 1], out[j, 2] = r0x, r0y, r0z
+        out[j, 3] = (_CORE * l2) ** 2
+        out[j, 4] = rc2 * rc2
+    return out
+
+
+@njit(cache=True, fastmath=_FAST, inline="always")
+def _node_terms(px, py, pz, nodes, rel):
+    """rel (n, 6): p - x_k and its unit vector for every node k (zero at the node itself):
+    the parts of _segment_at shared by the segments meeting at a node."""
+    for q in range(nodes.shape[0]):
+        rx, ry, rz = px - nodes[q, 0], py - nodes[q, 1], pz - nodes[q, 2]
+        r = np.sqrt(rx * rx + ry * ry + rz * rz)
+        rel[q, 0], rel[q, 1], rel[q, 2] = rx, ry, rz
+        if r > 0.0:
+            rel[q, 3], rel[q, 4], rel[q, 5] = rx / r, ry / r, rz / r
+        else:
+            rel[q, 3], rel[q, 4], rel[q, 5] = 0.0, 0.0, 0.0
+
+
+@njit(cache=True, fastmath=_FAST, inline="always")
+def _segment_at(rel, a, b, const, j):
+    """Velocity at p of a unit-strength straight vortex from a to b (Katz & Plotkin 2001,
+    eq. 10.115) with a finite core of radius core * |b - a|: at distance h from the line
+    the 1/h^2 factor becomes 1/sqrt(h^4 + r_c^4) (the n = 2 core of Vatistas et al.,
+    Exp. Fluids 11, 1991), so the velocity stays below 1/(2 sqrt(2) pi r_c) and is the
+    Biot-Savart value to 0.7 % beyond 3 r_c. Here p's distances to the nodes are rel
+    (_node_terms) and the segment's own terms const[j] (_segment_constants). Returns
+    (vx, vy, vz), 1/m."""
+    r1x, r1y, r1z = rel[a, 0], rel[a, 1], rel[a, 2]
+    r2x, r2y, r2z = rel[b, 0], rel[b, 1], rel[b, 2]
+    cx = r1y * r2z - r1z * r2y
+    cy = r1z * r2x - r1x * r2z
+    cz = r1x * r2y - r1y * r2x
+    c2 = cx * cx + cy * cy + cz * cz
+    if c2 <= const[j, 3]:
+        return 0.0, 0.0, 0.0
+    k = (const[j, 0] * (rel[a, 3] - rel[b, 3]) + const[j, 1] * (rel[a, 4] - rel[b, 4])
+         + const[j, 2] * (rel[a, 5] - rel[b, 5])) / (_FOUR_PI * np.sqrt(c2 * c2 + const[j, 4]))
+    return k * cx, k * cy, k * cz
+
+
 @njit(cache=True, parallel=True, fastmath=_FAST)
-def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign,
+def influence_matrix(points, normals, nodes, seg_ends, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign,
                      core, leg_core):
     """Normal velocity at each control point per unit loop strength of each element.
 
-    points, normals (m, 3); seg_a, seg_b (s, 3) m (bound segments, images included);
-    seg_elem (s, 2) int element indices (-1 = none) with seg_sign (s, 2) the loop's sense
-    along the segment; leg_p, leg_u (l, 3) wake legs (start, unit direction) with
-    leg_elem, leg_sign (l, 2). core: vortex core radius as a fraction of each segment's
-    length; leg_core (l,) m: the legs' core radii (zeros: no core). Each unique segment is
-    evaluated once and scattered to its (at most two) loops. Returns (m, m) 1/m.
+    points, normals (m, 3); nodes (n, 3) m, the lattice nodes with their images; seg_ends
+    (s, 2) int, each bound segment (images included) from nodes[seg_ends[j, 0]] to
+    nodes[seg_ends[j, 1]]; seg_elem (s, 2) int element indices (-1 = none) with seg_sign
+    (s, 2) the loop's sense along the segment; leg_p, leg_u (l, 3) wake legs (start, unit
+    direction) with leg_elem, leg_sign (l, 2). core: vortex core radius as a fraction of
+    each segment's length; leg_core (l,) m: the legs' core radii (zeros: no core). Each
+    unique segment is evaluated once and scattered to its (at most two) loops; the
+    distances to the nodes are computed once per point and shared by the segments meeting
+    there (Katz & Plotkin eq. 10.115 in the form of _segment_at). Returns (m, m) 1/m.
     """
     m = points.shape[0]
     n_elem = m
     out = np.zeros((m, n_elem))
+    const = _segment_constants(nodes, seg_ends, core)
     for i in prange(m):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        rel = np.empty((nodes.shape[0], 6))
+        _node_terms(px, py, pz, nodes, rel)
         row = out[i]
-        for j in range(seg_a.shape[0]):
-            vx, vy, vz = _segment(px, py, pz, seg_a[j, 0], seg_a[j, 1], seg_a[j, 2],
-                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2], core)
+        for j in range(seg_ends.shape[0]):
+            vx, vy, vz = _segment_at(rel, seg_ends[j, 0], seg_ends[j, 1], const, j)
             w = vx * nx + vy * ny + vz * nz
             for k in range(2):
                 e = seg_elem[j, k]
@@ -172,21 +204,24 @@ def influence_matrix(points, normals, seg_a, seg_b, seg_elem, seg_sign, leg_p, l
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
-def induced_velocity(points, seg_a, seg_b, seg_gamma, leg_p, leg_u, leg_gamma, core, leg_core):
-    """Velocity (p, 3) m/s induced at points (p, 3) by segments of strength seg_gamma (s,)
-    m^2/s and wake legs of strength leg_gamma (l,), cores as in influence_matrix. A
-    segment passing through a point (its own midpoint) contributes nothing there."""
+def induced_velocity(points, nodes, seg_ends, seg_gamma, leg_p, leg_u, leg_gamma, core, leg_core):
+    """Velocity (p, 3) m/s induced at points (p, 3) by segments (nodes, seg_ends as in
+    influence_matrix) of strength seg_gamma (s,) m^2/s and wake legs of strength
+    leg_gamma (l,), cores as in influence_matrix. A segment passing through a point (its
+    own midpoint) contributes nothing there."""
     n = points.shape[0]
     out = np.zeros((n, 3))
+    const = _segment_constants(nodes, seg_ends, core)
     for i in prange(n):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        rel = np.empty((nodes.shape[0], 6))
+        _node_terms(px, py, pz, nodes, rel)
         sx = sy = sz = 0.0
-        for j in range(seg_a.shape[0]):
+        for j in range(seg_ends.shape[0]):
             g = seg_gamma[j]
             if g == 0.0:
                 continue
-            vx, vy, vz = _segment(px, py, pz, seg_a[j, 0], seg_a[j, 1], seg_a[j, 2],
-                                  seg_b[j, 0], seg_b[j, 1], seg_b[j, 2], core)
+            vx, vy, vz = _segment_at(rel, seg_ends[j, 0], seg_ends[j, 1], const, j)
             sx += g * vx
             sy += g * vy
             sz += g * vz

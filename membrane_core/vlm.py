@@ -47,7 +47,7 @@ _SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
 _CP_MARGIN = 0.05
 # Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule).
 _CHORD_SHIFT = 0.25
-# Vortex cores of the quarter-chord lattice (kernels._segment): a bound segment's radius is
+# Vortex cores of the quarter-chord lattice (kernels._segment_at): a bound segment's radius is
 # 1 % of its length, a wake leg's 10 % of the mean length of the trailing-edge sides at its
 # node. A control point of the segment's own elements is at least 4 core radii away (the
 # velocity changes by < 0.2 %); a wake passing through another surface stays bounded.
@@ -320,15 +320,16 @@ def _images(points: np.ndarray, mirrors: tuple[Mirror, ...]):
 
 
 def _all_segments(lattice: Lattice, xv: np.ndarray):
-    """Real and image bound segments on lattice nodes xv: a, b (S, 3), real index (S,)."""
-    a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
-    A, B, idx = [a], [b], [np.arange(len(a))]
-    for mi, ia in _images(a, lattice.mirrors):
-        ib = b * np.asarray(mi.scale) + np.asarray(mi.offset)
-        A.append(ib if mi.odd else ia)  # an odd image runs backwards
-        B.append(ia if mi.odd else ib)
+    """Real and image bound segments on lattice nodes xv: the nodes with their images
+    (n (1 + images), 3), each segment's end nodes in them (S, 2), real index (S,)."""
+    n = len(xv)
+    ends = lattice.seg_nodes
+    nodes, E, idx = [xv], [ends], [np.arange(len(ends))]
+    for k, (mi, image) in enumerate(_images(xv, lattice.mirrors), start=1):
+        nodes.append(image)
+        E.append(k * n + (ends[:, ::-1] if mi.odd else ends))   # an odd image runs backwards
         idx.append(idx[0])
-    return np.vstack(A), np.vstack(B), np.concatenate(idx)
+    return np.vstack(nodes), np.ascontiguousarray(np.vstack(E), dtype=np.int64), np.concatenate(idx)
 
 
 def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
@@ -408,11 +409,11 @@ def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
     wake included."""
     xv = lattice.lattice_nodes(x)
     cp, nrm, _ = control_points(lattice, xv, onset)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(cp) * (len(A) + len(P))):
-        return kernels.influence_matrix(cp, nrm, A, B, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
+    with kernels.threads_for(len(cp) * (len(E) + len(P))):
+        return kernels.influence_matrix(cp, nrm, X, E, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
                                         P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None],
                                         core, leg_core)
 
@@ -462,13 +463,13 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
     seg_gamma = (lattice.seg_sign * g_pad[lattice.seg_elem]).sum(axis=1)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
     u = wake_directions(lattice, xv, onset)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, u)
     a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     mid = 0.5 * (a + b)
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(mid) * (len(A) + len(P))):
-        induced = kernels.induced_velocity(mid, A, B, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
+    with kernels.threads_for(len(mid) * (len(E) + len(P))):
+        induced = kernels.induced_velocity(mid, X, E, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
     vel = onset.velocity(mid) + induced
     f_seg = rho * seg_gamma[:, None] * np.cross(vel, b - a)
 
@@ -524,11 +525,11 @@ def induced_at(lattice: Lattice, x: np.ndarray, onset, sol: VLMSolution, points:
     xv = lattice.lattice_nodes(x)
     g_pad = np.append(sol.gamma, 0.0)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(points) * (len(A) + len(P))):
-        return kernels.induced_velocity(points, A, B, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
+    with kernels.threads_for(len(points) * (len(E) + len(P))):
+        return kernels.induced_velocity(points, X, E, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
                                         core, leg_core)
 
 

@@ -1,6 +1,7 @@
 """Faster paths against the plain ones they replace: the vectorised quarter-chord map
-against the per-node rule written out as a loop, and the cached model build against a
-fresh one."""
+against the per-node rule written out as a loop, the cached model build against a fresh
+one, the node-shared Biot-Savart kernels against the segment formula evaluated directly,
+and the Krylov solve of the full tangent against its dense LU."""
 from __future__ import annotations
 
 import numpy as np
@@ -106,3 +107,74 @@ def test_cached_solve_equals_a_fresh_solve():
     assert via_cache.converged and fresh.converged
     assert np.array_equal(via_cache.nodes, fresh.structure.positions)
     assert via_cache.force == tuple(fresh.aero.force)
+
+
+def segment_velocity(p, a, b, core):
+    """Katz & Plotkin (2001) eq. 10.115 for one unit vortex a -> b at points p (k, 3),
+    with the n = 2 Vatistas core of radius core |b - a| (as documented in kernels)."""
+    r1, r2, r0 = p - a, p - b, b - a
+    c = np.cross(r1, r2)
+    c2 = np.einsum("ij,ij->i", c, c)
+    l2 = r0 @ r0
+    u = r1 / np.linalg.norm(r1, axis=1)[:, None] - r2 / np.linalg.norm(r2, axis=1)[:, None]
+    # |r1 x r2|^2 = h^2 |r0|^2, so h^4 + r_c^4 with r_c = core |r0| is (c2^2 + (core l2)^4) / l2^2
+    k = (u @ r0) / (4 * np.pi * np.sqrt(c2 * c2 + (core * l2) ** 4))
+    return k[:, None] * c
+
+
+@pytest.mark.parametrize("core", [0.0, 0.01])
+def test_node_shared_kernels_equal_the_segment_formula(core):
+    """The kernels compute each point's distances to the nodes once and share them among
+    the segments meeting there; the velocities must be the segment-by-segment formula's."""
+    from membrane_core import kernels
+    rng = np.random.default_rng(3)
+    nodes = rng.standard_normal((12, 3))
+    ends = np.array([[0, 1], [1, 2], [2, 0], [3, 4], [4, 5], [1, 5], [7, 3], [9, 11]], np.int64)
+    points = rng.standard_normal((20, 3)) * 2.0
+    gamma = rng.standard_normal(len(ends))
+    none = np.zeros((0, 3))
+    v = kernels.induced_velocity(points, nodes, ends, gamma, none, none, np.zeros(0), core, np.zeros(0))
+    ref = sum(g * segment_velocity(points, nodes[a], nodes[b], core) for g, (a, b) in zip(gamma, ends))
+    np.testing.assert_allclose(v, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
+    normals = rng.standard_normal((20, 3))
+    elem = np.column_stack([np.arange(len(ends)) % 20, -np.ones(len(ends), np.int64)])
+    sign = np.column_stack([np.ones(len(ends)), np.zeros(len(ends))])
+    A = kernels.influence_matrix(points, normals, nodes, ends, elem, sign, none, none, np.zeros((0, 2), np.int64),
+                                 np.zeros((0, 2)), core, np.zeros(0))
+    for j, (a, b) in enumerate(ends):
+        np.testing.assert_allclose(A[:, j], np.einsum("ij,ij->i", segment_velocity(points, nodes[a], nodes[b], core),
+                                                      normals), rtol=1e-11, atol=1e-13)
+
+
+def test_krylov_steps_give_the_dense_newton_solution(monkeypatch):
+    """The full tangent solved by GMRES (LatticeTangent) against the same solve with every
+    step taken by the dense LU of the formed tangent, as before: the same Newton iterations
+    and the same shape within the convergence tolerance."""
+    from membrane_core import coupled, newton
+    from membrane_core.coupled import solve_coupled
+    analysis.clear_model_cache()
+    case = load_case("mainsail", ["mesh.divisions=[10]"])
+    model, _ = analysis.build_aeroelastic(case)
+    fast = solve_coupled(model)
+    monkeypatch.setattr(coupled.LatticeTangent, "factor", lambda self, shift: newton._factor(self.toarray(), shift))
+    dense = solve_coupled(model)
+    assert fast.converged and dense.converged
+    assert fast.iterations == dense.iterations
+    chord = 4.35                        # the mainsail's foot, m
+    assert np.abs(fast.structure.positions - dense.structure.positions).max() < 1e-6 * chord
+    np.testing.assert_allclose(fast.aero.force, dense.aero.force, rtol=1e-7)
+
+
+def test_lattice_tangent_krylov_solve_matches_its_dense_matrix():
+    from membrane_core import coupled
+    case = load_case("mainsail", ["mesh.divisions=[8]"])
+    model, _ = analysis.build_aeroelastic(case)
+    res = coupled.solve_coupled(model)
+    st = model.structure
+    q = st.restraints.T.T @ (res.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
+    K = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    assert isinstance(K, coupled.LatticeTangent)
+    b = np.random.default_rng(0).standard_normal(K.shape[0])
+    x = K.factor(0.0)(b)
+    assert K.krylov_iterations > 0
+    np.testing.assert_allclose(x, np.linalg.solve(K.toarray(), b), rtol=1e-8, atol=1e-9 * np.abs(x).max())
