@@ -1,74 +1,152 @@
-"""Coupled aeroelastic solve: time, iterations and peak memory from the unloaded (flat)
-shape, and a warm-started re-solve after a 1 deg change of incidence.
+"""Coupled aeroelastic solves at production meshes: time, Newton iterations and peak
+memory from the unloaded (flat) shape, warm re-solves after +1 and -1 deg of incidence
+(AWA for the mainsail, alpha for the triangular sail), a warm quasi-static step through
+the FMU's co-simulation layer (cosim.equilibrium, which rebuilds nothing when the model
+cache holds the case), and a scaling table with the fitted growth exponent and the time
+of one dense LU of the reduced tangent's size as the floor it is compared with.
 
-Case: the built-in triangular sail (Fig. 1 of the paper, AE 1e3, alpha 20 deg) at about
-250, 1000, 2000 and 4000 elements, for the 'follower' and 'full' aerodynamic stiffness.
-'full' builds a dense (3n x 3n) tangent, so it is skipped above `--full-max` elements.
+Each measurement runs in a fresh Python process (peak RSS is that process's). With
+--compare TREE the same measurements run with the package from another source tree (e.g.
+a checkout of the previous version) in the same run, and the ratios are printed.
 
-    python benchmarks/bench_coupled.py [--quick] [--full-max 2100]
+    python benchmarks/bench_coupled.py [--quick] [--compare /path/to/other/tree]
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
-from membrane_core.analysis import build_aeroelastic
-from membrane_core.case import load_case
-from membrane_core.coupled import solve_coupled
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = {"mainsail": ("flow.awa_deg", 35.0), "triangular-sail": ("flow.alpha_deg", 20.0)}
 
 
-def rss_mb() -> tuple[float, float]:
-    vals = {}
+def peak_rss_mb() -> float:
     with open("/proc/self/status") as fh:
         for line in fh:
-            k, _, v = line.partition(":")
-            if k in ("VmRSS", "VmHWM"):
-                vals[k] = float(v.split()[0]) / 1024.0
-    return vals["VmRSS"], vals["VmHWM"]
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    return float("nan")
 
 
-def reset_peak() -> None:
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-    except OSError:
-        pass
+def worker(name: str, divisions: int) -> dict:
+    """One mesh in this process: from flat, warm +1 and -1 deg, two cosim steps, LU floor."""
+    import scipy.linalg
+
+    from membrane_core import analysis, cosim
+    from membrane_core.case import load_case
+    from membrane_core.coupled import solve_coupled
+
+    key, base = CASES[name]
+    opts = [f"mesh.divisions=[{divisions}]"]
+    blas = getattr(analysis, "one_blas_thread", None)   # absent in older trees: their default threads
+
+    def timed_solve(extra, x0=None):
+        model, mesh = analysis.build_aeroelastic(load_case(name, opts + extra))
+        t0 = time.perf_counter()
+        if blas is None:
+            res = solve_coupled(model, x0)
+        else:
+            with blas():
+                res = solve_coupled(model, x0)
+        return time.perf_counter() - t0, res, model, mesh
+
+    solve_coupled(analysis.build_aeroelastic(load_case(name, ["mesh.divisions=[4]"]))[0])   # kernels loaded
+    rss0 = peak_rss_mb()
+    t_flat, flat, model, mesh = timed_solve([])
+    rss = peak_rss_mb()
+    t_up, up, _, _ = timed_solve([f"{key}={base + 1}"], flat.structure.positions)
+    t_down, down, _, _ = timed_solve([f"{key}={base - 1}"], flat.structure.positions)
+    k = model.structure.restraints.n_dof
+    a = np.random.default_rng(0).standard_normal((k, k)) + k * np.eye(k)
+    lu = []
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):     # the floor on the solve's one BLAS thread
+        for _ in range(3):
+            t0 = time.perf_counter()
+            scipy.linalg.lu_factor(a, check_finite=False)
+            lu.append(time.perf_counter() - t0)
+    step = {}
+    if name == "mainsail":
+        case = load_case(name, opts)
+        prev = cosim.default_inputs(case)
+        x = flat.structure.positions
+        times = []
+        for awa in (base + 1, base, base + 1, base):
+            inp = cosim.Inputs(AWS=prev.AWS, AWA=awa)
+            t0 = time.perf_counter()
+            r = cosim.equilibrium(case, inp, prev, x)
+            times.append(time.perf_counter() - t0)
+            prev, x = inp, r.nodes
+        step = {"cosim_steps": times, "cosim_converged": bool(r.converged)}
+    return {"elements": mesh.n_elements, "dofs": k, "flat_s": t_flat, "flat_it": flat.iterations,
+            "flat_status": flat.status, "up_s": t_up, "up_it": up.iterations, "down_s": t_down,
+            "down_it": down.iterations, "warm_ok": bool(up.converged and down.converged),
+            "peak_mb": rss, "solve_growth_mb": rss - rss0, "lu_s": min(lu),
+            "force": [float(v) for v in flat.aero.force], **step}
 
 
-def run(n: int, option: str) -> dict:
-    opts = [f"mesh.divisions=[{n}]", f"solver.aero_stiffness={option}"]
-    model, mesh = build_aeroelastic(load_case("triangular-sail", opts))
-    reset_peak()
-    base = rss_mb()[0]
-    t0 = time.perf_counter()
-    cold = solve_coupled(model)
-    t_cold = time.perf_counter() - t0
-    peak = rss_mb()[1] - base
-    warm_model, _ = build_aeroelastic(load_case("triangular-sail", opts + ["flow.alpha_deg=21"]))
-    t0 = time.perf_counter()
-    warm = solve_coupled(warm_model, x0=cold.structure.positions)
-    t_warm = time.perf_counter() - t0
-    return {"elements": mesh.n_elements, "nodes": mesh.n_nodes, "cold_s": t_cold, "cold_it": cold.iterations,
-            "cold_status": cold.status, "warm_s": t_warm, "warm_it": warm.iterations, "warm_status": warm.status,
-            "peak_mb": peak, "builds": cold.influence_builds, "CL": warm.aero.force[2]}
+def run(tree: Path, name: str, divisions: int) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, str(divisions)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=str(tree))
+    if out.returncode != 0:
+        raise RuntimeError(f"{name} {divisions} with {tree} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="250 and 1000 elements only")
-    ap.add_argument("--full-max", type=int, default=2100, help="largest mesh for the dense 'full' tangent")
+    ap.add_argument("--quick", action="store_true", help="no 4000-element mesh")
+    ap.add_argument("--compare", type=Path, help="another source tree measured side by side (the old version)")
+    ap.add_argument("--compare-max", type=int, default=32, help="largest divisions run with --compare")
+    ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    sizes = [16, 32] if args.quick else [16, 32, 45, 63]
-    print(f"{'elements':>8} {'option':>9} | {'from flat':>9} {'iter':>4} {'status':>13} | "
-          f"{'warm +1deg':>10} {'iter':>4} | {'peak MB':>7} {'AIC builds':>10}")
-    for n in sizes:
-        for option in ("follower", "full"):
-            if option == "full" and n * n > args.full_max:
-                print(f"{n * n:>8} {option:>9} | skipped (dense tangent above --full-max)")
-                continue
-            r = run(n, option)
-            print(f"{r['elements']:>8} {option:>9} | {r['cold_s']:>8.2f}s {r['cold_it']:>4} {r['cold_status']:>13} | "
-                  f"{r['warm_s']:>9.2f}s {r['warm_it']:>4} | {r['peak_mb']:>7.0f} {r['builds']:>10}", flush=True)
+    if args.worker:
+        print(json.dumps(worker(args.worker[0], int(args.worker[1]))))
+        return
+    plan = [("mainsail", 16), ("mainsail", 20), ("mainsail", 32), ("triangular-sail", 32)]
+    if not args.quick:
+        plan.append(("mainsail", 64))
+    print(f"load average at start: {os.getloadavg()[0]:.1f}")
+    print(f"{'case':>15} {'elem':>5} {'dofs':>5} {'tree':>4} | {'flat':>7} {'it':>3} | {'+1 deg':>7} {'it':>3} "
+          f"{'-1 deg':>7} {'it':>3} | {'cosim step median':>17} | {'peak MB':>7} | {'LU(dofs)':>8}")
+    rows = {}
+    for name, n in plan:
+        trees = [("new", ROOT)] + ([("old", args.compare)] if args.compare and n <= args.compare_max else [])
+        for label, tree in trees:
+            r = run(tree, name, n)
+            rows[(name, n, label)] = r
+            steps = r.get("cosim_steps")
+            med = f"{np.median(steps):>16.3f}s" if steps else f"{'-':>17}"
+            print(f"{name:>15} {r['elements']:>5} {r['dofs']:>5} {label:>4} | {r['flat_s']:>6.2f}s {r['flat_it']:>3} | "
+                  f"{r['up_s']:>6.2f}s {r['up_it']:>3} {r['down_s']:>6.2f}s {r['down_it']:>3} | {med} | "
+                  f"{r['peak_mb']:>7.0f} | {r['lu_s']:>7.3f}s", flush=True)
+        if (name, n, "old") in rows:
+            new, old = rows[(name, n, "new")], rows[(name, n, "old")]
+            rel = np.abs(np.subtract(new["force"], old["force"])).max() / np.abs(old["force"]).max()
+            print(f"{'':>15} ratio old/new: from flat {old['flat_s'] / new['flat_s']:.2f}x, +1 deg "
+                  f"{old['up_s'] / new['up_s']:.2f}x, -1 deg {old['down_s'] / new['down_s']:.2f}x; "
+                  f"force difference {rel:.1e} of the force", flush=True)
+    sizes = sorted({n for name, n, label in rows if name == "mainsail" and label == "new" and n != 20})
+    if len(sizes) >= 2:
+        e = np.array([rows[("mainsail", n, "new")]["elements"] for n in sizes], float)
+        t = np.array([rows[("mainsail", n, "new")]["flat_s"] for n in sizes])
+        lu = np.array([rows[("mainsail", n, "new")]["lu_s"] for n in sizes])
+        print("\nscaling, mainsail from flat:")
+        for n, ei, ti, li in zip(sizes, e, t, lu):
+            r = rows[("mainsail", n, "new")]
+            print(f"  {int(ei):>5} elements: {ti:7.2f} s, {r['flat_it']} iterations, peak {r['peak_mb']:.0f} MB, "
+                  f"one dense LU of {r['dofs']} dofs {li:.3f} s, solve / LU = {ti / li:.0f}")
+        print(f"  fitted exponent: time ~ elements^{np.polyfit(np.log(e), np.log(t), 1)[0]:.2f} "
+              f"(dense LU ~ elements^{np.polyfit(np.log(e), np.log(lu), 1)[0]:.2f})")
+    print(f"load average at end: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -151,7 +151,13 @@ def compile_kernels(resources: Path) -> None:
     """Compile the numba kernels of the staged membrane_core into resources/numba_cache
     (keyed by the content of kernels.py; numba keys each entry by its own version, the
     Python version and the CPU): a first initialisation on this kind of machine then
-    loads them instead of compiling for seconds (membrane_core.kernels)."""
+    loads them instead of compiling for seconds (membrane_core.kernels). The builder's own
+    cache is copied when it holds both kernels already."""
+    from . import kernels
+    own = kernels.cache_folder()
+    if own is not None and all(any(own.glob(f"kernels.{k}-*.nbi")) for k in ("influence_matrix", "induced_velocity")):
+        shutil.copytree(own, resources / "numba_cache" / own.name, ignore=shutil.ignore_patterns("*.part"))
+        return
     with tempfile.TemporaryDirectory(prefix="membrane_wing_kernels_") as tmp:
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         env.update(XDG_CACHE_HOME=tmp, PYTHONPATH=str(resources))

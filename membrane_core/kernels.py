@@ -34,6 +34,17 @@ def _seed_from_shipped(cache: Path, shipped: Path) -> None:
         return
 
 
+_CACHE_FOLDER: Path | None = None
+
+
+def cache_folder() -> Path | None:
+    """The content-addressed folder the kernels of this file are cached in (None when
+    numba's own locations are used)."""
+    if os.environ.get("NUMBA_CACHE_DIR") or _CACHE_FOLDER is None or not _CACHE_FOLDER.is_dir():
+        return None
+    return _CACHE_FOLDER
+
+
 def _install_content_addressed_cache() -> None:
     """Put a cache locator keyed by this file's content into numba's search list, just
     after the NUMBA_CACHE_DIR one. Only functions defined in this file use it."""
@@ -68,6 +79,8 @@ def _install_content_addressed_cache() -> None:
             return super().from_function(py_func, py_file)
 
     _seed_from_shipped(root / digest, Path(here).parent.parent / "numba_cache" / digest)
+    global _CACHE_FOLDER
+    _CACHE_FOLDER = root / digest
     classes = impl._locator_classes
     if not any(c.__name__ == "ContentAddressedLocator" for c in classes):
         classes.insert(1, ContentAddressedLocator)

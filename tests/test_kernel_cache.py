@@ -58,8 +58,8 @@ def test_kernels_shipped_with_a_package_copy_load_into_an_empty_cache(tmp_path):
     from membrane_core.fmu_build import compile_kernels
     built = copy_package(tmp_path / "built")
     compile_kernels(built)
-    shipped = list((built / "numba_cache").rglob("*.nbi"))
-    assert len(shipped) == 2
+    shipped = {p.name.split("-")[0] for p in (built / "numba_cache").rglob("*.nbi")}
+    assert {"kernels.influence_matrix", "kernels.induced_velocity"} <= shipped
     extracted = tmp_path / "extracted"
     shutil.copytree(built, extracted)           # copytree keeps times: touch them as an unzip would
     for f in extracted.rglob("*.py"):
