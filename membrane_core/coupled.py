@@ -291,8 +291,9 @@ class LatticeTangent:
         return np.diag(self.toarray())
 
     def factor(self, shift: float):
-        """solve(b) -> (J + shift I)^-1 b; newton._Singular when it is singular."""
-        from .newton import _factor
+        """solve(b) -> (J + shift I)^-1 b; newton._Singular when it is singular (a singular
+        J found only after GMRES failed gives a non-finite step, which newton reports)."""
+        from .newton import _factor, _Singular
         if shift:
             return _factor(self.toarray(), shift)
         try:
@@ -308,7 +309,10 @@ class LatticeTangent:
                 x = self._krylov(lu, b)
                 if x is not None:
                     return x
-                dense_solve = _factor(self.toarray(), 0.0)
+                try:
+                    dense_solve = _factor(self.toarray(), 0.0)
+                except _Singular:
+                    dense_solve = lambda b: np.full(len(b), np.nan)  # noqa: E731
             return dense_solve(b)
         return solve
 
