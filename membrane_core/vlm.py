@@ -27,7 +27,7 @@ Two lattices (`Lattice.kind`, docs/vlm.md):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
@@ -47,7 +47,7 @@ _SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
 _CP_MARGIN = 0.05
 # Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule).
 _CHORD_SHIFT = 0.25
-# Vortex cores of the quarter-chord lattice (kernels._segment): a bound segment's radius is
+# Vortex cores of the quarter-chord lattice (kernels._segment_at): a bound segment's radius is
 # 1 % of its length, a wake leg's 10 % of the mean length of the trailing-edge sides at its
 # node. A control point of the segment's own elements is at least 4 core radii away (the
 # velocity changes by < 0.2 %); a wake passing through another surface stays bounded.
@@ -141,12 +141,7 @@ def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: st
                         f"known sets: {', '.join(sorted(mesh.node_sets))}")
     mirrors = mirrors_for(symmetry, water_plane_z)
     x = mesh.nodes
-    tol = 1e-9 * float(np.ptp(x, axis=0).max())
-    on_plane = np.zeros(mesh.n_nodes, bool)
-    for mi in mirrors:
-        if mi.odd:
-            image = x * np.asarray(mi.scale) + np.asarray(mi.offset)
-            on_plane |= np.linalg.norm(image - x, axis=1) <= tol
+    on_plane = _on_plane(x, mirrors)
     edges = mesh.edges
     n_edges = len(edges)
     valence = mesh.edge_valence
@@ -204,6 +199,29 @@ def build_lattice(mesh: Mesh, trailing_edge: str = "trailing_edge", symmetry: st
                    te_sides, te_elem, mirrors, kind, node_map)
 
 
+def _on_plane(x: np.ndarray, mirrors: tuple[Mirror, ...]) -> np.ndarray:
+    """(n,) True for the nodes that lie in an odd mirror plane (their own image)."""
+    tol = 1e-9 * float(np.ptp(x, axis=0).max())
+    on_plane = np.zeros(len(x), bool)
+    for mi in mirrors:
+        if mi.odd:
+            image = x * np.asarray(mi.scale) + np.asarray(mi.offset)
+            on_plane |= np.linalg.norm(image - x, axis=1) <= tol
+    return on_plane
+
+
+def with_flow(lattice: Lattice, mesh: Mesh, flow: np.ndarray) -> Lattice:
+    """The lattice of the same mesh in another onset flow (n, 3) or (3,) m/s: the topology
+    is kept and only the quarter-chord map, which follows the flow direction, is rebuilt;
+    the result equals build_lattice's for that flow."""
+    if lattice.kind != "quarter-chord":
+        return lattice
+    node_map = quarter_chord_map(mesh, np.broadcast_to(np.asarray(flow, float), mesh.nodes.shape),
+                                 lattice.seg_nodes, lattice.seg_free, lattice.te_sides,
+                                 _on_plane(mesh.nodes, lattice.mirrors))
+    return replace(lattice, node_map=node_map)
+
+
 def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_free: np.ndarray,
                       te_sides: np.ndarray, on_plane: np.ndarray) -> sp.csr_matrix:
     """The map W (n, n) from mesh to lattice nodes of the quarter-chord lattice.
@@ -237,17 +255,23 @@ def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_f
         cols.extend([np.array([p, q])])
         vals.extend([np.array([-weight, weight])])
 
-    for p in range(n):
-        nb = nbr_b[start[p]:start[p + 1]]
-        if on_plane[p]:
-            nb = nb[on_plane[nb]]
-        if not len(nb):
-            continue
-        d = x[nb] - x[p]
-        c = d @ t[p] / np.linalg.norm(d, axis=1)
-        k = int(np.argmin(c) if is_te[p] else np.argmax(c))
-        if abs(c[k]) > _DOWNSTREAM_COS:
-            move(p, int(nb[k]), -_CHORD_SHIFT if is_te[p] else _CHORD_SHIFT)
+    # every node's most nearly downstream neighbour (upstream for trailing-edge nodes), all
+    # nodes at once: the directed edges p -> q sorted by p, then by the cosine (ties keep
+    # the neighbour order, as argmax would), the first edge of each node wins
+    d = x[nbr_b] - x[nbr_a]
+    c = np.einsum("ij,ij->i", d, t[nbr_a]) / np.linalg.norm(d, axis=1)
+    allowed = ~on_plane[nbr_a] | on_plane[nbr_b]        # nodes in a mirror plane stay in it
+    key = np.where(allowed, np.where(is_te[nbr_a], c, -c), np.inf)
+    first = np.lexsort((key, nbr_a))
+    has = start[:-1] < start[1:]
+    win = first[start[:-1][has]]
+    p_win, q_win, c_win = nbr_a[win], nbr_b[win], c[win]
+    ok = allowed[win] & (np.abs(c_win) > _DOWNSTREAM_COS)
+    p_win, q_win = p_win[ok], q_win[ok]
+    w = np.where(is_te[p_win], -_CHORD_SHIFT, _CHORD_SHIFT)
+    rows.extend([p_win, p_win])
+    cols.extend([p_win, q_win])
+    vals.extend([-w, w])
     # free side edges: boundary segments roughly along the flow that shed no wake
     te_keys = set(map(tuple, np.sort(te_sides, axis=1).tolist()))
     side_edge: dict[int, np.ndarray] = {}
@@ -296,15 +320,16 @@ def _images(points: np.ndarray, mirrors: tuple[Mirror, ...]):
 
 
 def _all_segments(lattice: Lattice, xv: np.ndarray):
-    """Real and image bound segments on lattice nodes xv: a, b (S, 3), real index (S,)."""
-    a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
-    A, B, idx = [a], [b], [np.arange(len(a))]
-    for mi, ia in _images(a, lattice.mirrors):
-        ib = b * np.asarray(mi.scale) + np.asarray(mi.offset)
-        A.append(ib if mi.odd else ia)  # an odd image runs backwards
-        B.append(ia if mi.odd else ib)
+    """Real and image bound segments on lattice nodes xv: the nodes with their images
+    (n (1 + images), 3), each segment's end nodes in them (S, 2), real index (S,)."""
+    n = len(xv)
+    ends = lattice.seg_nodes
+    nodes, E, idx = [xv], [ends], [np.arange(len(ends))]
+    for k, (mi, image) in enumerate(_images(xv, lattice.mirrors), start=1):
+        nodes.append(image)
+        E.append(k * n + (ends[:, ::-1] if mi.odd else ends))   # an odd image runs backwards
         idx.append(idx[0])
-    return np.vstack(A), np.vstack(B), np.concatenate(idx)
+    return np.vstack(nodes), np.ascontiguousarray(np.vstack(E), dtype=np.int64), np.concatenate(idx)
 
 
 def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
@@ -384,11 +409,11 @@ def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
     wake included."""
     xv = lattice.lattice_nodes(x)
     cp, nrm, _ = control_points(lattice, xv, onset)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(cp) * (len(A) + len(P))):
-        return kernels.influence_matrix(cp, nrm, A, B, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
+    with kernels.threads_for(len(cp) * (len(E) + len(P))):
+        return kernels.influence_matrix(cp, nrm, X, E, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
                                         P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None],
                                         core, leg_core)
 
@@ -438,13 +463,13 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
     seg_gamma = (lattice.seg_sign * g_pad[lattice.seg_elem]).sum(axis=1)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
     u = wake_directions(lattice, xv, onset)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, u)
     a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     mid = 0.5 * (a + b)
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(mid) * (len(A) + len(P))):
-        induced = kernels.induced_velocity(mid, A, B, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
+    with kernels.threads_for(len(mid) * (len(E) + len(P))):
+        induced = kernels.induced_velocity(mid, X, E, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
     vel = onset.velocity(mid) + induced
     f_seg = rho * seg_gamma[:, None] * np.cross(vel, b - a)
 
@@ -500,11 +525,11 @@ def induced_at(lattice: Lattice, x: np.ndarray, onset, sol: VLMSolution, points:
     xv = lattice.lattice_nodes(x)
     g_pad = np.append(sol.gamma, 0.0)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    A, B, sidx = _all_segments(lattice, xv)
+    X, E, sidx = _all_segments(lattice, xv)
     P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
     core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(points) * (len(A) + len(P))):
-        return kernels.induced_velocity(points, A, B, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
+    with kernels.threads_for(len(points) * (len(E) + len(P))):
+        return kernels.induced_velocity(points, X, E, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
                                         core, leg_core)
 
 
