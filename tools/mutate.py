@@ -36,6 +36,7 @@ FMU_SUBSET = ("not repeated_loads and not simulate_api and not cross_check and n
 # module -> the test files that exercise it (kept small: each mutant runs them with -x)
 TESTS = {
     "vlm": ["tests/test_boat_frame.py", "tests/test_vlm_fields.py", "tests/test_vlm.py"],
+    "lattice_map": ["tests/test_vlm.py", "tests/test_fast_paths.py"],
     "kernels": ["tests/test_boat_frame.py", "tests/test_vlm.py"],
     "membrane": ["tests/test_structure_tangents.py", "tests/test_structure_physics.py"],
     "materials": ["tests/test_orthotropic_strips.py", "tests/test_structure_orthotropic.py",
