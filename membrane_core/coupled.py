@@ -95,15 +95,6 @@ def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache
     return vlm.loads(lat, x, model.onset, model.rho, gamma, factors=cache.factors)
 
 
-def edge_nodal_forces(lattice: vlm.Lattice, n_nodes: int, edge_force: np.ndarray) -> np.ndarray:
-    """(n, 3) N: each free segment's in-plane force shared by its two end nodes."""
-    f = np.zeros((n_nodes, 3))
-    free = lattice.seg_free
-    for k in range(2):
-        np.add.at(f, lattice.seg_nodes[free, k], 0.5 * edge_force[free])
-    return f
-
-
 def aero_jacobian_lattice_part(model: AeroelasticModel, x: np.ndarray, sol: vlm.VLMSolution,
                                T: sp.spmatrix | None = None) -> np.ndarray:
     """D A^-1 B (3n, 3n), N/m: change of the nodal lattice loads through the loop strengths

@@ -16,8 +16,10 @@ from .mesh import Mesh
 # 30 deg of it.
 _DOWNSTREAM_COS = float(np.cos(np.radians(45.0)))
 _SIDE_EDGE_COS = float(np.cos(np.radians(30.0)))
-# Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule).
+# Fraction of a node's downstream edge by which the lattice node moves (the 1/4-3/4 rule),
+# and of its edge-normal spacing by which a free side edge moves inwards (Hough's inset).
 _CHORD_SHIFT = 0.25
+_SIDE_INSET = 0.25
 
 
 def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_free: np.ndarray,
@@ -86,5 +88,5 @@ def quarter_chord_map(mesh: Mesh, flow: np.ndarray, seg_nodes: np.ndarray, seg_f
         c = np.abs(d @ e) / np.linalg.norm(d, axis=1)
         k = int(np.argmin(c))
         if c[k] < _DOWNSTREAM_COS:
-            move(p, int(nb[k]), 0.25)
+            move(p, int(nb[k]), _SIDE_INSET)
     return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))

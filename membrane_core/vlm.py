@@ -37,6 +37,7 @@ import scipy.sparse as sp
 
 from . import kernels
 from .lattice_map import quarter_chord_map
+from .loads import pressure_forces
 from .mesh import Mesh, MeshError
 
 LATTICES = ("quarter-chord", "paper")
@@ -435,9 +436,8 @@ def nodal_forces(lattice: Lattice, sol: VLMSolution) -> np.ndarray:
     interior segments' forces, a fraction of a per cent of the total, is not carried."""
     xv = sol.lattice_nodes
     f = np.zeros_like(xv)
-    fe = (sol.pressure_jump * sol.areas)[:, None] * sol.normals / 3.0
-    for k in range(3):
-        np.add.at(f, lattice.triangles[:, k], fe)
+    fe, _ = pressure_forces(lattice.triangles, xv, sol.pressure_jump, tangent=False)   # (m, 3, 3)
+    np.add.at(f, lattice.triangles.ravel(), fe.reshape(-1, 3))
     free = lattice.seg_free
     for k in range(2):
         np.add.at(f, lattice.seg_nodes[free, k], 0.5 * sol.edge_force[free])

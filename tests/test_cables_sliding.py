@@ -7,6 +7,8 @@ import pytest
 from membrane_core.cables import cable_response, make_cables, sliding_coupling
 from membrane_core.membrane import assemble_vector, element_dofs
 
+from finite_differences import fd_jacobian
+
 
 def _forces_and_tangent(cables, x):
     n3 = x.size
@@ -29,15 +31,8 @@ def _chain(sliding: bool):
 def test_cable_tangent_against_finite_differences(sliding):
     nodes, cables = _chain(sliding)
     x = nodes + 0.05 * np.sin(np.arange(nodes.size)).reshape(nodes.shape)
-    F, K, _ = _forces_and_tangent(cables, x)
-    h = 1e-6
-    fd = np.zeros_like(K)
-    for k in range(x.size):
-        xp, xm = x.ravel().copy(), x.ravel().copy()
-        xp[k] += h
-        xm[k] -= h
-        fd[:, k] = (_forces_and_tangent(cables, xp.reshape(x.shape))[0]
-                    - _forces_and_tangent(cables, xm.reshape(x.shape))[0]) / (2 * h)
+    _, K, _ = _forces_and_tangent(cables, x)
+    fd = fd_jacobian(lambda y: _forces_and_tangent(cables, y)[0], x, 1e-6)
     assert np.linalg.norm(K - fd) / np.linalg.norm(fd) < 1e-6
 
 

@@ -8,10 +8,10 @@ from membrane_core.analysis import build_aeroelastic, solve, solve_rigid
 from membrane_core.case import load_case
 from membrane_core import vlm
 from membrane_core.coupled import (_InfluenceCache, aero_jacobian_lattice_part, aero_load_stiffness, aero_solution,
-                                   edge_nodal_forces, lattice_load_stiffness, solve_coupled)
+                                   solve_coupled)
 from membrane_core.flow import boat_axes
-from membrane_core.loads import pressure_forces
-from membrane_core.membrane import SparsePattern, assemble_vector, element_dofs
+
+from finite_differences import fd_jacobian
 
 
 def test_equal_aeroelastic_number_gives_equal_lift_and_strain():
@@ -123,13 +123,7 @@ def test_lattice_load_stiffness_is_the_exact_frozen_strength_derivative(cambered
         np.testing.assert_allclose(mesh_loads(x), vlm.nodal_forces(lat, sol).ravel(), rtol=0,
                                    atol=1e-12 * np.abs(mesh_loads(x)).max())
     K = aero_load_stiffness(model, model.structure, sol, 1.0, "full").toarray()
-    h = 1e-6
-    fd = np.zeros_like(K)
-    for k in range(x.size):
-        xp, xm = x.ravel().copy(), x.ravel().copy()
-        xp[k] += h
-        xm[k] -= h
-        fd[:, k] = (mesh_loads(xp.reshape(-1, 3)) - mesh_loads(xm.reshape(-1, 3))) / (2 * h)
+    fd = fd_jacobian(mesh_loads, x, 1e-6)
     assert np.linalg.norm(K - fd) / np.linalg.norm(fd) < 1e-6
 
 
@@ -140,22 +134,14 @@ def test_full_aerodynamic_stiffness_against_finite_differences(cambered_sail):
     # where the follower-pressure stiffness is 110 % off (it wrongly lets an element's
     # force grow with its area). Tolerances 10 % / 35 %.
     model, mesh, x = cambered_sail
-    tri = mesh.triangles
     n3 = x.size
 
     def loads(xf):
-        xf = xf.reshape(-1, 3)
         sol = aero_solution(model, xf, _InfluenceCache())
-        return vlm.nodal_forces(model.lattice, sol).ravel(), sol
+        return vlm.nodal_forces(model.lattice, sol).ravel()
 
-    f0, sol = loads(x.ravel())
-    h = 1e-6
-    fd = np.zeros((n3, n3))
-    for k in range(n3):
-        xp, xm = x.ravel().copy(), x.ravel().copy()
-        xp[k] += h
-        xm[k] -= h
-        fd[:, k] = (loads(xp)[0] - loads(xm)[0]) / (2 * h)
+    sol = aero_solution(model, x, _InfluenceCache())
+    fd = fd_jacobian(loads, x, 1e-6)
     st = model.structure
     full = aero_load_stiffness(model, st, sol, 1.0, "full").toarray() + aero_jacobian_lattice_part(model, x, sol)
     follower = aero_load_stiffness(model, st, sol, 1.0, "follower").toarray()

@@ -15,18 +15,9 @@ from membrane_core.membrane import membrane_response, reference_geometry
 from membrane_core.mesh import planform
 from membrane_core.structure import build_model, full_residual
 
+from finite_differences import fd_jacobian
+
 RNG = np.random.default_rng(7)
-
-
-def fd_jacobian(fun, x0, h):
-    x0 = np.asarray(x0, float)
-    cols = []
-    for k in range(x0.size):
-        d = np.zeros(x0.size)
-        d[k] = h
-        cols.append((np.ravel(fun((x0.ravel() + d).reshape(x0.shape))) - np.ravel(fun((x0.ravel() - d).reshape(x0.shape))))
-                    / (2 * h))
-    return np.array(cols).T
 
 
 def rel_err(A, B):
