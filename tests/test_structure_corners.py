@@ -58,11 +58,12 @@ def test_a_rigid_end_patch_shortens_the_strip_that_stretches():
 
 
 def test_reinforcement_patch_stretches_as_a_stiffer_spring_in_series():
-    # factor 4 on the elements whose centroid lies within 1 m of the end nodes: exactly the
+    # factor 4 on the elements touching the nodes beyond x = 1.25 m (radius 0): exactly the
     # elements beyond L/2 on this mesh; each half has its own SVK stretch under the same pull
     Ed, force = 1e3, 60.0
     mesh = strip()
-    patch = [ReinforcementSpec(set="trailing_edge", factor=4.0, radius=1.0)]
+    mesh = mesh.with_sets({"aft": np.flatnonzero(mesh.nodes[:, 0] > L / 2 + 1e-9)})
+    patch = [ReinforcementSpec(set="aft", factor=4.0)]
     factor = reinforcement_factors(mesh, patch)
     np.testing.assert_array_equal(factor, np.where(mesh.centroids[:, 0] > L / 2, 4.0, 1.0))
     rs = [RestraintSpec(set="all", type="slide_plane", normal=(0, 0, 1)),
@@ -79,6 +80,22 @@ def test_reinforcement_patch_stretches_as_a_stiffer_spring_in_series():
     tip = mesh.node_sets["trailing_edge"]
     assert x[middle].mean() / (L / 2) == pytest.approx(lam1, rel=1e-10)
     assert (x[tip].mean() - x[middle].mean()) / (L / 2) == pytest.approx(lam2, rel=1e-10)
+
+
+@pytest.mark.parametrize("n", [2, 10, 40])
+@pytest.mark.parametrize("where, radius, share", [((0.5, 0.5), 0.2, 1.0), ((1.0, 0.0), 0.1, 0.25),
+                                                 ((1.0, 0.0), 0.6, 0.25), ((0.5, 0.0), 0.3, 0.5)])
+def test_a_patch_adds_its_own_area_whatever_the_mesh(n, where, radius, share):
+    # a disc patch about one node (inside, at a corner, on an edge) covers pi r^2 times the
+    # share of the disc inside the square, also where the patch is smaller than an element;
+    # the covered area is sampled, to 1 % (samples an eighth of the radius apart)
+    mesh = planform([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [n, n], layout="structured")
+    node = np.flatnonzero(np.all(np.isclose(mesh.nodes, [*where, 0.0]), axis=1))
+    mesh = mesh.with_sets({"p": node})
+    factor = reinforcement_factors(mesh, [ReinforcementSpec(set="p", factor=3.0, radius=radius)])
+    covered = ((factor - 1.0) / 2.0 * mesh.areas).sum()
+    assert covered == pytest.approx(share * np.pi * radius ** 2, rel=0.01)
+    assert np.all((factor >= 1.0) & (factor <= 3.0))
 
 
 def test_reinforcement_that_misses_the_mesh_is_a_clear_error():

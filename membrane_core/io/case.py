@@ -131,8 +131,9 @@ class RestraintSpec:
 
 @dataclass(frozen=True)
 class ReinforcementSpec:
-    """A patch of sail cloth `factor` times as stiff: the elements whose centroid lies within
-    `radius` m of the set's nodes (radius 0: the elements touching the set)."""
+    """A patch of sail cloth `factor` times as stiff: the discs of `radius` m about the set's
+    nodes, each element stiffened by the share of its area they cover (radius 0: the
+    elements touching the set, whole)."""
     set: str
     factor: float = 1.0
     radius: float = 0.0

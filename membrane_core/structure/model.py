@@ -175,39 +175,57 @@ def restraint_groups(mesh: Mesh, specs: Sequence[RestraintSpec]) -> list[Restrai
 
 
 def reinforcement_factors(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> np.ndarray:
-    """(m,) stiffness factor per element: the product of the factors of the patches that hold
-    it (centroid within the patch radius of the set's nodes; radius 0: touching the set)."""
+    """(m,) stiffness factor per element: the product over the patches of 1 + (factor - 1) f,
+    f the fraction of the element's area the patch covers (patch_fractions)."""
     factor = np.ones(mesh.n_elements)
-    for r, inside in zip(specs, patch_elements(mesh, specs)):
-        factor[inside] *= r.factor
+    for r, f in zip(specs, patch_fractions(mesh, specs)):
+        factor *= 1.0 + (r.factor - 1.0) * f
     return factor
 
 
 def patch_bending(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> np.ndarray:
-    """(m,) bending stiffness per element, N m: the sum of the `bending` of the patches that
-    hold it."""
+    """(m,) bending stiffness per element, N m: the sum over the patches of their `bending`
+    times the fraction of the element they cover."""
     B = np.zeros(mesh.n_elements)
-    for r, inside in zip(specs, patch_elements(mesh, specs)):
-        B[inside] += r.bending
+    for r, f in zip(specs, patch_fractions(mesh, specs)):
+        B += r.bending * f
     return B
 
 
-def patch_elements(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> list[np.ndarray]:
-    """(m,) bool per patch: its elements (centroid within the radius of the set's nodes;
-    radius 0: the elements touching the set). Raises StructureError for an empty patch."""
+def patch_fractions(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> list[np.ndarray]:
+    """(m,) per patch: the fraction of each element's reference area that the patch covers.
+    radius > 0: the patch is the union of the discs of that radius about the set's nodes, and
+    an element partly inside gets its covered share (sampled at the centroids of a k x k
+    subdivision of the element, k chosen so that the samples are at most an eighth of the radius
+    apart), so a patch smaller than the elements still adds its own area's worth of
+    stiffness instead of nothing or a whole element; radius 0: 1 on the elements touching
+    the set. Raises StructureError for an empty patch."""
     out = []
-    centroids = mesh.nodes[mesh.triangles].mean(axis=1)
+    P = mesh.nodes[mesh.triangles]                                        # (m, 3, 3)
+    size = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2).max(axis=1)  # longest side (m,)
     for i, r in enumerate(specs):
         nodes = _set_nodes(mesh, r.set, f"[[reinforcement]] {i} (set {r.set!r})")
-        if r.radius > 0:
-            d = np.linalg.norm(centroids[:, None, :] - mesh.nodes[nodes][None, :, :], axis=2).min(axis=1)
-            inside = d <= r.radius
-        else:
-            inside = np.isin(mesh.triangles, nodes).any(axis=1)
-        if not inside.any():
+        if r.radius <= 0:
+            out.append(np.isin(mesh.triangles, nodes).any(axis=1).astype(float))
+            continue
+        centres = mesh.nodes[nodes]
+        near = np.linalg.norm(P[:, :, None, :] - centres[None, None], axis=3).min(axis=(1, 2))
+        fraction = np.zeros(mesh.n_elements)
+        for e in np.flatnonzero(near <= r.radius + size):
+            k = int(min(96, max(8, np.ceil(8.0 * size[e] / r.radius))))
+            a, b = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+            keep = a + b <= k - 1
+            up = np.stack([a[keep] + 1 / 3, b[keep] + 1 / 3], 1) / k             # k(k+1)/2 upright cells
+            keep = a + b <= k - 2
+            down = np.stack([a[keep] + 2 / 3, b[keep] + 2 / 3], 1) / k           # k(k-1)/2 inverted cells
+            uv = np.concatenate([up, down])                                      # k^2 equal-area cells
+            pts = P[e, 0] + uv[:, :1] * (P[e, 1] - P[e, 0]) + uv[:, 1:] * (P[e, 2] - P[e, 0])
+            d = np.linalg.norm(pts[:, None, :] - centres[None], axis=2).min(axis=1)
+            fraction[e] = np.count_nonzero(d <= r.radius) / len(uv)
+        if not fraction.any():
             raise StructureError(f"[[reinforcement]] {i} (set {r.set!r}): no element lies within radius "
                                  f"{r.radius:g} m of the set; give a larger radius")
-        out.append(inside)
+        out.append(fraction)
     return out
 
 
