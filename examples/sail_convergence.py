@@ -8,7 +8,7 @@ successive changes (fitted against the element count N: |change| ~ N^-p) and the
 Richardson limit from the two finest meshes with that order.
 
     python examples/sail_convergence.py --case mainsail --divisions 10 14 20 28 40 50 \
-        --log docs/convergence/mainsail.jsonl [--set KEY=VALUE ...] [--table-only]
+        --log docs/convergence/mainsail.jsonl [--set KEY=VALUE ...] [--rigid] [--table-only]
 """
 from __future__ import annotations
 
@@ -33,22 +33,23 @@ def outputs(result) -> dict[str, float]:
         out[f"{name}.force"] = float(np.linalg.norm(r))
     for name, t in (result.cable_tension or {}).items():
         out[f"{name}.tension"] = t
-    out["wrinkled_fraction"] = result.wrinkled_fraction
-    for k in ("max_principal_p95", "max_principal_p99", "max_principal"):
-        out[f"stress.{k}"] = result.stress[k]
+    if result.stress is not None:                       # a rigid solve has no structure
+        out["wrinkled_fraction"] = result.wrinkled_fraction
+        for k in ("max_principal_p95", "max_principal_p99", "max_principal"):
+            out[f"stress.{k}"] = result.stress[k]
     return {k: float(v) for k, v in out.items()}
 
 
-def run(case: str, divisions: list[int], overrides: list[str], log: Path) -> None:
+def run(case: str, divisions: list[int], overrides: list[str], log: Path, rigid: bool = False) -> None:
     done = {row["divisions"] for row in read(log)}
     log.parent.mkdir(parents=True, exist_ok=True)
     for d in divisions:
         if d in done:
             continue
         t0 = time.perf_counter()
-        r = analysis.solve(load_case(case, [f"mesh.divisions=[{d}]", *overrides]))
+        r = analysis.solve(load_case(case, [f"mesh.divisions=[{d}]", *overrides]), rigid=rigid)
         row = {"divisions": d, "elements": r.mesh.n_elements, "status": r.status, "iterations": r.iterations,
-               "seconds": round(time.perf_counter() - t0, 1), "overrides": overrides,
+               "seconds": round(time.perf_counter() - t0, 1), "overrides": overrides, "rigid": rigid,
                "outputs": outputs(r) if r.converged else {}}
         with log.open("a") as f:
             f.write(json.dumps(row) + "\n")
@@ -108,10 +109,11 @@ def main(argv=None) -> str:
     ap.add_argument("--divisions", type=int, nargs="+", default=[10, 14, 20, 28, 40, 50])
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--log", type=Path, required=True, help="JSON-lines file, one line per mesh (resumable)")
+    ap.add_argument("--rigid", action="store_true", help="freeze the flat shape (pure aerodynamics, no structure)")
     ap.add_argument("--table-only", action="store_true", help="print the table of the log, solve nothing")
     args = ap.parse_args(argv)
     if not args.table_only:
-        run(args.case, args.divisions, args.overrides, args.log)
+        run(args.case, args.divisions, args.overrides, args.log, args.rigid)
     text = table(read(args.log))
     print(text)
     return text
