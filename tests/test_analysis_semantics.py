@@ -27,7 +27,7 @@ def test_reported_aeroelastic_number_is_ed_over_q_c():
 
 
 def test_rigid_coefficients_are_the_forces_over_q_s():
-    r = solve_rigid(load_case("triangular-sail"))
+    r = solve_rigid(load_case("triangular-sail", ["mesh.divisions=[6]"]))
     q = 0.5 * 1.225 * 10.0**2
     assert r.reference_area == pytest.approx(0.5, rel=1e-12)   # the triangle (0,0), (1,0), (1,1), m
     assert r.CL == pytest.approx(r.lift / (q * 0.5), rel=1e-12)

@@ -13,12 +13,18 @@ from membrane_core.aero.flow import boat_axes
 
 from finite_differences import fd_jacobian
 
+# The paper's triangular sail (Fig. 1) as the built-in case was before it was made
+# mesh-converged: the quarter-chord lattice, no cloth bending, a point clew, 36 elements.
+PAPER_SAIL = ["aero.lattice=quarter-chord", "material.bending=0", "restraint.1.radius=0", "mesh.divisions=[6]"]
+
 
 def test_equal_aeroelastic_number_gives_equal_lift_and_strain():
     # Paper, sec. I: two membrane wings of different size with the same AE = Ed/(q c),
     # shape and restraints develop the same CL and strains. Case B is 3x larger and flies
     # 2.5x faster in a different air density; Ed follows from AE in both.
-    tight = ["solver.tolerance=1e-12", "mesh.divisions=[5]"]
+    # The paper's membrane: a cloth bending stiffness (N m) and a clew ring of given radius
+    # (m) are lengths of their own that do not scale with the sail, so they are switched off.
+    tight = ["solver.tolerance=1e-12", "mesh.divisions=[5]", "material.bending=0", "restraint.1.radius=0"]
     a = solve(load_case("triangular-sail", tight))
     b = solve(load_case("triangular-sail", tight + ["mesh.corners=[[0,0,0],[3,0,0],[3,3,0]]",
                                                    "flow.speed=25.0", "flow.rho=1.0"]))
@@ -164,8 +170,8 @@ def test_full_stiffness_converges_faster_than_the_papers_scheme():
     ratios = {}
     iterations = {}
     for option in ("none", "full"):
-        model, _ = build_aeroelastic(load_case("triangular-sail", [f"solver.aero_stiffness={option}",
-                                                                   "solver.tolerance=1e-11"]))
+        model, _ = build_aeroelastic(load_case("triangular-sail", PAPER_SAIL + [f"solver.aero_stiffness={option}",
+                                                                                "solver.tolerance=1e-11"]))
         r = solve_coupled(model, frozen_lattice=False)     # plain Newton with this tangent
         assert r.converged, r.reason
         h = np.array(r.residual_history)

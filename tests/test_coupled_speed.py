@@ -75,7 +75,7 @@ def test_natural_monotonicity_accepts_the_full_newton_step_of_a_stiff_problem():
 
 
 def test_woodbury_stability_solve_is_the_dense_tangent(monkeypatch):
-    case = load_case("triangular-sail", ["solver.aero_stiffness=full"])
+    case = load_case("triangular-sail", ["mesh.divisions=[6]", "solver.aero_stiffness=full"])
     model, _ = analysis.build_aeroelastic(case)
     r = _solve(model)
     st = model.structure

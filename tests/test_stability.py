@@ -17,6 +17,10 @@ from membrane_core.io.case import load_case
 from membrane_core.solve.coupled import fold_ahead
 from membrane_core.solve.stability import assess
 
+# The paper's triangular sail (Fig. 1) as the built-in case was before it was made
+# mesh-converged: the quarter-chord lattice, no cloth bending, a point clew, 36 elements.
+PAPER_SAIL = ["aero.lattice=quarter-chord", "material.bending=0", "restraint.1.radius=0", "mesh.divisions=[6]"]
+
 
 def spectrum_matrix(eigenvalues, seed=3):
     """A non-symmetric matrix V diag(w) V^-1 with the given (real) eigenvalues."""
@@ -55,7 +59,8 @@ def test_flat_unloaded_sheet_at_zero_incidence_is_not_a_stable_equilibrium():
     # the triangular sail at alpha = 0 is loaded by nothing and stays flat and stress-free:
     # an exact equilibrium without out-of-plane stiffness (and, with the full aerodynamic
     # stiffness, a negative one), so it must come back stable = False
-    case = load_case("triangular-sail", ["flow.alpha_deg=0"])
+    # (the paper's sail: a cloth bending stiffness would give the flat sheet out-of-plane stiffness)
+    case = load_case("triangular-sail", PAPER_SAIL + ["flow.alpha_deg=0"])
     for kind in ("follower", "full"):
         r = solve(replace(case, solver=replace(case.solver, aero_stiffness=kind)))
         assert r.status == "converged" and r.stable is False, (kind, r.reason)
@@ -64,7 +69,7 @@ def test_flat_unloaded_sheet_at_zero_incidence_is_not_a_stable_equilibrium():
 
 
 def test_loaded_sail_is_stable_and_its_smallest_eigenvalue_is_the_dense_one():
-    case = load_case("triangular-sail")
+    case = load_case("triangular-sail", PAPER_SAIL)      # 36 elements: the dense eigenvalues stay cheap
     case = replace(case, solver=replace(case.solver, aero_stiffness="full"))
     r = solve(case)
     assert r.converged and r.stable is True and "unstable" not in r.reason

@@ -17,7 +17,7 @@ from membrane_core.io.case import build_mesh, load_case
 
 
 def test_areas_normals_and_pressure_jump_of_a_flat_wing_away_from_the_origin():
-    case = load_case("triangular-sail")
+    case = load_case("triangular-sail", ["mesh.divisions=[6]"])
     mesh = build_mesh(case)
     shift = np.array([3.0, 0.0, -2.0])          # in the symmetry plane y = 0: the image stays valid
     mesh = replace(mesh, nodes=mesh.nodes + shift)

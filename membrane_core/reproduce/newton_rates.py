@@ -9,7 +9,7 @@ import numpy as np
 from ..solve import coupled
 from ..analysis import build_aeroelastic
 from ..io.case import builtin_cases, load_case
-from .common import LATTICE, Settings
+from .common import LATTICE, PAPER_CASE_OVERRIDES, Settings
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +43,8 @@ def study_convergence(s: Settings, rigid: bool = False) -> list[dict]:
     for name in names:
         for kind in ("none", "follower", "full"):
             t0 = time.perf_counter()
-            model, _ = build_aeroelastic(load_case(name, [LATTICE, f"solver.aero_stiffness={kind}"]))
+            paper = PAPER_CASE_OVERRIDES.get(name, ())
+            model, _ = build_aeroelastic(load_case(name, [LATTICE, *paper, f"solver.aero_stiffness={kind}"]))
             out = coupled.solve_coupled(model, frozen_lattice=False)   # Newton's rate with this tangent
             wall = time.perf_counter() - t0
             hist = list(out.residual_history)

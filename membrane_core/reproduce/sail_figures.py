@@ -8,12 +8,12 @@ import numpy as np
 
 from ..analysis import solve, solve_rigid
 from ..io.case import Case, load_case
-from .common import LATTICE, Q_CASE, Settings, _plt, _save, fit_order, local_orders
+from .common import LATTICE, PAPER_SAIL, Q_CASE, Settings, _plt, _save, fit_order, local_orders
 
 # ----------------------------------------------------------------------------- Figs 2-4
 
 def sail_case(n: int, overrides: tuple[str, ...] = ()) -> Case:
-    return load_case("triangular-sail", [LATTICE, f"mesh.divisions=[{n}]", *overrides])
+    return load_case("triangular-sail", [LATTICE, *PAPER_SAIL, f"mesh.divisions=[{n}]", *overrides])
 
 
 def uniform_pressure_case(n: int) -> Case:
