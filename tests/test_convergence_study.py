@@ -46,6 +46,32 @@ def test_the_built_in_mainsail_log_meets_the_study_criteria():
     assert "| drive |" in study.table(rows)
 
 
+def test_the_built_in_triangular_sail_log_meets_the_study_criteria():
+    # docs/convergence.md, "The triangular sail": the case as it ships (the log's rows carry
+    # no overrides), studied to 10201 elements; CL, lift and drag change by < 0.5 % between
+    # the two finest meshes, and the default mesh (2601) is one of the study's
+    rows = study.read(ROOT / "docs" / "convergence" / "triangular-sail-builtin.jsonl")
+    assert rows[-1]["elements"] >= 2500 and all(r["overrides"] == [] and r["status"] == "converged" for r in rows)
+    last, prev = rows[-1]["outputs"], rows[-2]["outputs"]
+    for key in ("CL", "lift", "drag"):
+        assert abs(last[key] / prev[key] - 1) < 0.005
+    from membrane_core.io.case import load_case
+    default = load_case("triangular-sail").mesh.divisions[0]
+    assert default in {r["divisions"] for r in rows}
+
+
+def test_the_built_in_triangular_sail_lift_slope_at_its_default_mesh_is_avls():
+    # The rigid built-in sail at 2 deg on its default mesh (2601 triangles, swept lattice):
+    # AVL (optvl, the Fig. 1 planform as a full AR-4 delta, converged to 4 digits) gives
+    # CL_alpha = 0.05846/deg; measured 0.05825 (-0.35 %). The quarter-chord lattice there gives
+    # 0.05803 (-0.74 %), so this also checks which lattice the case file names.
+    from membrane_core.analysis import solve_rigid
+    from membrane_core.io.case import load_case
+    r = solve_rigid(load_case("triangular-sail", ["flow.alpha_deg=2"]))
+    assert r.mesh.n_elements == 2601
+    assert r.CL / 2.0 == pytest.approx(0.05846, rel=0.005)
+
+
 @pytest.mark.slow
 def test_the_leech_hook_experiment_shows_bending_and_the_sliding_line_calm_the_drift():
     # examples/leech_hook.py, frozen pressure of the 64-element coupled solve, 64 and 256

@@ -20,7 +20,7 @@ RHO, SPEED = 1.225, 10.0
 PAPER_LATTICE = "aero.lattice=paper"
 LATTICE = "aero.lattice=quarter-chord"
 # The built-in triangular sail is the mesh-converged variant of Fig. 1 (swept lattice, cloth
-# bending, a clew ring, 2601 elements; triangular-sail.toml). The paper's sail has none of
+# bending, a 0.05 m clew ring, 2601 elements; triangular-sail.toml). The paper's sail has none of
 # these: no bending, a point clew and the 36-element mesh (its lattice is LATTICE above).
 PAPER_SAIL = ("material.bending=0", "restraint.1.radius=0", "mesh.divisions=[6]")
 PAPER_CASE_OVERRIDES = {"triangular-sail": PAPER_SAIL}
