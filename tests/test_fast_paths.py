@@ -127,25 +127,35 @@ def segment_velocity(p, a, b, core):
 @pytest.mark.parametrize("core", [0.0, 0.01])
 def test_node_shared_kernels_equal_the_segment_formula(core):
     """The kernels compute each point's distances to the nodes once and share them among
-    the segments meeting there; the velocities must be the segment-by-segment formula's."""
+    the segments meeting there, for blocks of points at a time (kernels._LANES); the
+    velocities must be the segment-by-segment formula's. 75 points: two full blocks and a
+    short one; a second copy of the nodes with sense -1 (an odd mirror image) is the same
+    segments run backwards."""
     from membrane_core.aero import kernels
     rng = np.random.default_rng(3)
     nodes = rng.standard_normal((12, 3))
+    image = nodes * [1.0, -1.0, 1.0]
     ends = np.array([[0, 1], [1, 2], [2, 0], [3, 4], [4, 5], [1, 5], [7, 3], [9, 11]], np.int64)
-    points = rng.standard_normal((20, 3)) * 2.0
+    points = rng.standard_normal((75, 3)) * 2.0
     gamma = rng.standard_normal(len(ends))
-    none = np.zeros((0, 3))
-    v = kernels.induced_velocity(points, nodes, ends, gamma, none, none, np.zeros(0), core, np.zeros(0))
-    ref = sum(g * segment_velocity(points, nodes[a], nodes[b], core) for g, (a, b) in zip(gamma, ends))
-    np.testing.assert_allclose(v, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
-    normals = rng.standard_normal((20, 3))
+    normals = rng.standard_normal((75, 3))
     elem = np.column_stack([np.arange(len(ends)) % 20, -np.ones(len(ends), np.int64)])
     sign = np.column_stack([np.ones(len(ends)), np.zeros(len(ends))])
-    A = kernels.influence_matrix(points, normals, nodes, ends, elem, sign, none, none, np.zeros((0, 2), np.int64),
-                                 np.zeros((0, 2)), core, np.zeros(0))
-    for j, (a, b) in enumerate(ends):
-        np.testing.assert_allclose(A[:, j], np.einsum("ij,ij->i", segment_velocity(points, nodes[a], nodes[b], core),
-                                                      normals), rtol=1e-11, atol=1e-13)
+    for copies, sense in ((nodes[None], np.ones(1)), (np.stack([nodes, image]), np.array([1.0, -1.0]))):
+        none = np.zeros((len(sense), 0, 3))
+        v = kernels.induced_velocity(points, copies, ends, gamma, none, none, np.zeros(0), sense, core, np.zeros(0))
+        ref = sum(g * segment_velocity(points, nodes[a], nodes[b], core) for g, (a, b) in zip(gamma, ends))
+        if len(sense) == 2:
+            ref = ref + sum(g * segment_velocity(points, image[b], image[a], core) for g, (a, b) in zip(gamma, ends))
+        np.testing.assert_allclose(v, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
+        A = kernels.influence_matrix(points, normals, copies, ends, elem, sign, none, none,
+                                     np.zeros((0, 2), np.int64), np.zeros((0, 2)), sense, core, np.zeros(0))
+        assert A.shape == (75, 75) and A.flags.f_contiguous
+        for j, (a, b) in enumerate(ends):
+            expected = segment_velocity(points, nodes[a], nodes[b], core)
+            if len(sense) == 2:
+                expected = expected + segment_velocity(points, image[b], image[a], core)
+            np.testing.assert_allclose(A[:, j], np.einsum("ij,ij->i", expected, normals), rtol=1e-11, atol=1e-13)
 
 
 def test_krylov_steps_give_the_dense_newton_solution(monkeypatch):

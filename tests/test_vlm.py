@@ -410,10 +410,9 @@ def test_vortex_core_bounds_the_velocity_of_a_wake_leg():
     rc = 0.01
     h = np.geomspace(1e-12, 0.3, 200)
     points = np.column_stack([np.full_like(h, 50.0), h, np.zeros_like(h)])
-    none = np.zeros((0, 3))
-    v = kernels.induced_velocity(points, none, np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((1, 3)),
-                                 np.array([[1.0, 0.0, 0.0]]),
-                                 np.ones(1), 0.0, np.array([rc]))
+    v = kernels.induced_velocity(points, np.zeros((1, 0, 3)), np.zeros((0, 2), np.int64), np.zeros(0),
+                                 np.zeros((1, 1, 3)), np.array([[[1.0, 0.0, 0.0]]]),
+                                 np.ones(1), np.ones(1), 0.0, np.array([rc]))
     speed = np.linalg.norm(v, axis=1)
     assert speed.max() <= 1.0 / (2.0 * np.sqrt(2.0) * np.pi * rc) * (1 + 1e-9)
     far = h >= 3 * rc

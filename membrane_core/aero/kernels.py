@@ -5,7 +5,7 @@ Compiled code is cached on disk in a folder named by the hash of this file's con
 a read-only install, or an FMU extracted to a fresh temporary folder each time it is
 loaded - reuses one compilation. NUMBA_CACHE_DIR, when set, wins; when no user cache
 folder is writable numba's own locations (next to this file, then its user-wide folder)
-are used. Kernels run in parallel over target points.
+are used. Kernels run in parallel over blocks of target points.
 """
 from __future__ import annotations
 
@@ -103,6 +103,15 @@ _FAST = {"nnan", "ninf", "nsz", "arcp", "afn"}
 _CORE = 1e-10
 
 
+# Control points per block. The kernels run their innermost loop across a block's points,
+# which compiles to SIMD (the per-point loop over segments, whose node indices jump, does
+# not); a block shares one table of node terms and scatters into one row of accumulators
+# per element. Measured on the 2016-element arrow wing with its image, one thread: 16
+# points 0.065 s per influence matrix, 32 points 0.055 s, 64 points 0.052 s (node table
+# beyond the L2 cache); 8 or fewer run scalar (0.12 s, as the per-point loop did).
+_LANES = 32
+
+
 @njit(cache=True, fastmath=_FAST, inline="always")
 def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
     """Velocity at p of a unit-strength vortex from a to infinity along unit u, with a
@@ -122,135 +131,181 @@ def _semi_infinite(px, py, pz, ax, ay, az, ux, uy, uz, rc):
 
 @njit(cache=True, fastmath=_FAST)
 def _segment_constants(nodes, seg_ends, core):
-    """Per segment (s, 5): r0 = b - a, the self-induction threshold (_CORE |r0|^2)^2 and
-    the core term (r_c |r0|)^4 of _segment_at, which depend on the segment alone."""
-    ns = seg_ends.shape[0]
-    out = np.empty((ns, 5))
-    for j in range(ns):
-        a, b = seg_ends[j, 0], seg_ends[j, 1]
-        r0x, r0y, r0z = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
-        l2 = r0x * r0x + r0y * r0y + r0z * r0z
-        rc2 = core * l2 * core * l2
-        out[j, 0], out[j, 1], out[j, 2] = r0x, r0y, r0z
-        out[j, 3] = (_CORE * l2) ** 2
-        out[j, 4] = rc2 * rc2
+    """Per copy and segment (c, s, 5): r0 = b - a, the self-induction threshold
+    (_CORE |r0|^2)^2 and the core term (r_c |r0|)^4 of _segment_at, which depend on the
+    segment alone."""
+    copies, ns = nodes.shape[0], seg_ends.shape[0]
+    out = np.empty((copies, ns, 5))
+    for c in range(copies):
+        for j in range(ns):
+            a, b = seg_ends[j, 0], seg_ends[j, 1]
+            r0x = nodes[c, b, 0] - nodes[c, a, 0]
+            r0y = nodes[c, b, 1] - nodes[c, a, 1]
+            r0z = nodes[c, b, 2] - nodes[c, a, 2]
+            l2 = r0x * r0x + r0y * r0y + r0z * r0z
+            rc2 = core * l2 * core * l2
+            out[c, j, 0], out[c, j, 1], out[c, j, 2] = r0x, r0y, r0z
+            out[c, j, 3] = (_CORE * l2) ** 2
+            out[c, j, 4] = rc2 * rc2
     return out
 
 
 @njit(cache=True, fastmath=_FAST, inline="always")
-def _node_terms(px, py, pz, nodes, rel):
-    """rel (n, 6): p - x_k and its unit vector for every node k (zero at the node itself):
-    the parts of _segment_at shared by the segments meeting at a node."""
-    for q in range(nodes.shape[0]):
-        rx, ry, rz = px - nodes[q, 0], py - nodes[q, 1], pz - nodes[q, 2]
-        r = np.sqrt(rx * rx + ry * ry + rz * rz)
-        rel[q, 0], rel[q, 1], rel[q, 2] = rx, ry, rz
-        if r > 0.0:
-            rel[q, 3], rel[q, 4], rel[q, 5] = rx / r, ry / r, rz / r
-        else:
-            rel[q, 3], rel[q, 4], rel[q, 5] = 0.0, 0.0, 0.0
+def _block(points, i0, lanes):
+    """(3, lanes): points[i0:i0 + lanes] transposed, so a block's coordinates are contiguous."""
+    p = np.empty((3, lanes))
+    for l in range(lanes):
+        p[0, l], p[1, l], p[2, l] = points[i0 + l, 0], points[i0 + l, 1], points[i0 + l, 2]
+    return p
 
 
 @njit(cache=True, fastmath=_FAST, inline="always")
-def _segment_at(rel, a, b, const, j):
-    """Velocity at p of a unit-strength straight vortex from a to b (Katz & Plotkin 2001,
-    eq. 10.115) with a finite core of radius core * |b - a|: at distance h from the line
-    the 1/h^2 factor becomes 1/sqrt(h^4 + r_c^4) (the n = 2 core of Vatistas et al.,
-    Exp. Fluids 11, 1991), so the velocity stays below 1/(2 sqrt(2) pi r_c) and is the
-    Biot-Savart value to 0.7 % beyond 3 r_c. Here p's distances to the nodes are rel
-    (_node_terms) and the segment's own terms const[j] (_segment_constants). Returns
-    (vx, vy, vz), 1/m."""
-    r1x, r1y, r1z = rel[a, 0], rel[a, 1], rel[a, 2]
-    r2x, r2y, r2z = rel[b, 0], rel[b, 1], rel[b, 2]
+def _node_terms(p, nodes, rel):
+    """rel (n, 6, lanes): p_l - x_k and its unit vector for every node k and block point l
+    (zero at the node itself): the parts of _segment_at shared by the segments meeting at
+    a node."""
+    lanes = p.shape[1]
+    for q in range(nodes.shape[0]):
+        xq, yq, zq = nodes[q, 0], nodes[q, 1], nodes[q, 2]
+        for l in range(lanes):
+            rx, ry, rz = p[0, l] - xq, p[1, l] - yq, p[2, l] - zq
+            r = np.sqrt(rx * rx + ry * ry + rz * rz)
+            rel[q, 0, l], rel[q, 1, l], rel[q, 2, l] = rx, ry, rz
+            off = r > 0.0
+            rel[q, 3, l] = rx / r if off else 0.0
+            rel[q, 4, l] = ry / r if off else 0.0
+            rel[q, 5, l] = rz / r if off else 0.0
+
+
+@njit(cache=True, fastmath=_FAST, inline="always")
+def _segment_at(rel, a, b, const, l):
+    """Velocity at block point l of a unit-strength straight vortex from a to b (Katz &
+    Plotkin 2001, eq. 10.115) with a finite core of radius core * |b - a|: at distance h
+    from the line the 1/h^2 factor becomes 1/sqrt(h^4 + r_c^4) (the n = 2 core of Vatistas
+    et al., Exp. Fluids 11, 1991), so the velocity stays below 1/(2 sqrt(2) pi r_c) and is
+    the Biot-Savart value to 0.7 % beyond 3 r_c. Here the point's distances to the nodes
+    are rel (_node_terms) and the segment's own terms const (5,) (_segment_constants).
+    Returns (vx, vy, vz), 1/m; zero within the self-induction threshold."""
+    r1x, r1y, r1z = rel[a, 0, l], rel[a, 1, l], rel[a, 2, l]
+    r2x, r2y, r2z = rel[b, 0, l], rel[b, 1, l], rel[b, 2, l]
     cx = r1y * r2z - r1z * r2y
     cy = r1z * r2x - r1x * r2z
     cz = r1x * r2y - r1y * r2x
     c2 = cx * cx + cy * cy + cz * cz
-    if c2 <= const[j, 3]:
-        return 0.0, 0.0, 0.0
-    k = (const[j, 0] * (rel[a, 3] - rel[b, 3]) + const[j, 1] * (rel[a, 4] - rel[b, 4])
-         + const[j, 2] * (rel[a, 5] - rel[b, 5])) / (_FOUR_PI * np.sqrt(c2 * c2 + const[j, 4]))
+    k = (const[0] * (rel[a, 3, l] - rel[b, 3, l]) + const[1] * (rel[a, 4, l] - rel[b, 4, l])
+         + const[2] * (rel[a, 5, l] - rel[b, 5, l])) / (_FOUR_PI * np.sqrt(c2 * c2 + const[4]))
+    k = k if c2 > const[3] else 0.0       # a select, not a branch: the lane loop stays SIMD
     return k * cx, k * cy, k * cz
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def influence_matrix(points, normals, nodes, seg_ends, seg_elem, seg_sign, leg_p, leg_u, leg_elem, leg_sign,
-                     core, leg_core):
+                     copy_sign, core, leg_core):
     """Normal velocity at each control point per unit loop strength of each element.
 
-    points, normals (m, 3); nodes (n, 3) m, the lattice nodes with their images; seg_ends
-    (s, 2) int, each bound segment (images included) from nodes[seg_ends[j, 0]] to
-    nodes[seg_ends[j, 1]]; seg_elem (s, 2) int element indices (-1 = none) with seg_sign
-    (s, 2) the loop's sense along the segment; leg_p, leg_u (l, 3) wake legs (start, unit
-    direction) with leg_elem, leg_sign (l, 2). core: vortex core radius as a fraction of
-    each segment's length; leg_core (l,) m: the legs' core radii (zeros: no core). Each
-    unique segment is evaluated once and scattered to its (at most two) loops; the
-    distances to the nodes are computed once per point and shared by the segments meeting
-    there (Katz & Plotkin eq. 10.115 in the form of _segment_at). Returns (m, m) 1/m in
-    Fortran (column-major) order, the order LAPACK factors in place: each point's row is
-    summed in a contiguous buffer and stored once, so no copy of the matrix is made later.
+    points, normals (m, 3); nodes (c, n, 3) m: the lattice nodes (copy 0) and their mirror
+    images; seg_ends (s, 2) int: each bound segment from nodes[:, seg_ends[j, 0]] to
+    nodes[:, seg_ends[j, 1]] in every copy; seg_elem (s, 2) int element indices (-1 = none)
+    with seg_sign (s, 2) the loop's sense along the segment; leg_p, leg_u (c, l, 3) wake
+    legs (start, unit direction) per copy with leg_elem, leg_sign (l, 2); copy_sign (c,)
+    +-1: -1 for a copy whose segments and legs run backwards (an odd image). core: vortex
+    core radius as a fraction of each segment's length; leg_core (l,) m: the legs' core
+    radii (zeros: no core). Each unique segment is evaluated once per copy and scattered to
+    its (at most two) loops, segments of all copies first, then legs; the distances to a
+    copy's nodes are computed once per point and shared by the segments meeting there
+    (Katz & Plotkin eq. 10.115 in the form of _segment_at). Returns (m, m) 1/m in Fortran
+    (column-major) order, the order LAPACK factors in place: a block's rows are summed in
+    a local buffer and stored once, so no copy of the matrix is made later.
     """
     m = points.shape[0]
-    n_elem = m
-    out_t = np.empty((n_elem, m))        # out_t[j, i] = A[i, j]; A = out_t.T is column-major
+    copies, n = nodes.shape[0], nodes.shape[1]
+    ns, nl = seg_ends.shape[0], leg_p.shape[1]
+    out_t = np.empty((m, m))        # out_t[j, i] = A[i, j]; A = out_t.T is column-major
     const = _segment_constants(nodes, seg_ends, core)
-    for i in prange(m):
-        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-        rel = np.empty((nodes.shape[0], 6))
-        _node_terms(px, py, pz, nodes, rel)
-        row = np.zeros(n_elem)
-        for j in range(seg_ends.shape[0]):
-            vx, vy, vz = _segment_at(rel, seg_ends[j, 0], seg_ends[j, 1], const, j)
-            w = vx * nx + vy * ny + vz * nz
-            for k in range(2):
-                e = seg_elem[j, k]
-                if e >= 0:
-                    row[e] += seg_sign[j, k] * w
-        for j in range(leg_p.shape[0]):
-            vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], leg_core[j])
-            w = vx * nx + vy * ny + vz * nz
-            for k in range(2):
-                e = leg_elem[j, k]
-                if e >= 0:
-                    row[e] += leg_sign[j, k] * w
-        out_t[:, i] = row
+    for blk in prange((m + _LANES - 1) // _LANES):
+        i0 = blk * _LANES
+        lanes = min(_LANES, m - i0)
+        p = _block(points, i0, lanes)
+        nrm = _block(normals, i0, lanes)
+        rel = np.empty((n, 6, lanes))
+        acc = np.zeros((m + 1, lanes))  # acc[e, l] = A[i0 + l, e]; row m takes absent loops
+        for c in range(copies):
+            _node_terms(p, nodes[c], rel)
+            for j in range(ns):
+                a, b = seg_ends[j, 0], seg_ends[j, 1]
+                cj = const[c, j]
+                e0 = seg_elem[j, 0] if seg_elem[j, 0] >= 0 else m
+                e1 = seg_elem[j, 1] if seg_elem[j, 1] >= 0 else m
+                s0, s1 = seg_sign[j, 0] * copy_sign[c], seg_sign[j, 1] * copy_sign[c]
+                for l in range(lanes):
+                    vx, vy, vz = _segment_at(rel, a, b, cj, l)
+                    w = vx * nrm[0, l] + vy * nrm[1, l] + vz * nrm[2, l]
+                    acc[e0, l] += s0 * w
+                    acc[e1, l] += s1 * w
+        for c in range(copies):
+            for j in range(nl):
+                ax, ay, az = leg_p[c, j, 0], leg_p[c, j, 1], leg_p[c, j, 2]
+                ux, uy, uz = leg_u[c, j, 0], leg_u[c, j, 1], leg_u[c, j, 2]
+                e0 = leg_elem[j, 0] if leg_elem[j, 0] >= 0 else m
+                e1 = leg_elem[j, 1] if leg_elem[j, 1] >= 0 else m
+                s0, s1 = leg_sign[j, 0] * copy_sign[c], leg_sign[j, 1] * copy_sign[c]
+                for l in range(lanes):
+                    vx, vy, vz = _semi_infinite(p[0, l], p[1, l], p[2, l], ax, ay, az, ux, uy, uz, leg_core[j])
+                    w = vx * nrm[0, l] + vy * nrm[1, l] + vz * nrm[2, l]
+                    acc[e0, l] += s0 * w
+                    acc[e1, l] += s1 * w
+        for e in range(m):
+            for l in range(lanes):
+                out_t[e, i0 + l] = acc[e, l]
     return out_t.T
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
-def induced_velocity(points, nodes, seg_ends, seg_gamma, leg_p, leg_u, leg_gamma, core, leg_core):
+def induced_velocity(points, nodes, seg_ends, seg_gamma, leg_p, leg_u, leg_gamma, copy_sign, core, leg_core):
     """Velocity (p, 3) m/s induced at points (p, 3) by segments (nodes, seg_ends as in
     influence_matrix) of strength seg_gamma (s,) m^2/s and wake legs of strength
-    leg_gamma (l,), cores as in influence_matrix. A segment passing through a point (its
-    own midpoint) contributes nothing there."""
-    n = points.shape[0]
-    out = np.zeros((n, 3))
+    leg_gamma (l,), both the same in every copy, copy_sign and cores as in
+    influence_matrix. A segment passing through a point (its own midpoint) contributes
+    nothing there."""
+    m = points.shape[0]
+    copies, n = nodes.shape[0], nodes.shape[1]
+    ns, nl = seg_ends.shape[0], leg_p.shape[1]
+    out = np.empty((m, 3))
     const = _segment_constants(nodes, seg_ends, core)
-    for i in prange(n):
-        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        rel = np.empty((nodes.shape[0], 6))
-        _node_terms(px, py, pz, nodes, rel)
-        sx = sy = sz = 0.0
-        for j in range(seg_ends.shape[0]):
-            g = seg_gamma[j]
-            if g == 0.0:
-                continue
-            vx, vy, vz = _segment_at(rel, seg_ends[j, 0], seg_ends[j, 1], const, j)
-            sx += g * vx
-            sy += g * vy
-            sz += g * vz
-        for j in range(leg_p.shape[0]):
-            g = leg_gamma[j]
-            if g == 0.0:
-                continue
-            vx, vy, vz = _semi_infinite(px, py, pz, leg_p[j, 0], leg_p[j, 1], leg_p[j, 2],
-                                        leg_u[j, 0], leg_u[j, 1], leg_u[j, 2], leg_core[j])
-            sx += g * vx
-            sy += g * vy
-            sz += g * vz
-        out[i, 0], out[i, 1], out[i, 2] = sx, sy, sz
+    for blk in prange((m + _LANES - 1) // _LANES):
+        i0 = blk * _LANES
+        lanes = min(_LANES, m - i0)
+        p = _block(points, i0, lanes)
+        rel = np.empty((n, 6, lanes))
+        # three separate sums: rows of one (3, lanes) array would keep the lane loop scalar
+        sx, sy, sz = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
+        for c in range(copies):
+            _node_terms(p, nodes[c], rel)
+            for j in range(ns):
+                if seg_gamma[j] == 0.0:
+                    continue
+                g = seg_gamma[j] * copy_sign[c]
+                a, b = seg_ends[j, 0], seg_ends[j, 1]
+                cj = const[c, j]
+                for l in range(lanes):
+                    vx, vy, vz = _segment_at(rel, a, b, cj, l)
+                    sx[l] += g * vx
+                    sy[l] += g * vy
+                    sz[l] += g * vz
+        for c in range(copies):
+            for j in range(nl):
+                if leg_gamma[j] == 0.0:
+                    continue
+                g = leg_gamma[j] * copy_sign[c]
+                ax, ay, az = leg_p[c, j, 0], leg_p[c, j, 1], leg_p[c, j, 2]
+                ux, uy, uz = leg_u[c, j, 0], leg_u[c, j, 1], leg_u[c, j, 2]
+                for l in range(lanes):
+                    vx, vy, vz = _semi_infinite(p[0, l], p[1, l], p[2, l], ax, ay, az, ux, uy, uz, leg_core[j])
+                    sx[l] += g * vx
+                    sy[l] += g * vy
+                    sz[l] += g * vz
+        for l in range(lanes):
+            out[i0 + l, 0], out[i0 + l, 1], out[i0 + l, 2] = sx[l], sy[l], sz[l]
     return out
 
 

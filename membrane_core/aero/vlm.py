@@ -125,6 +125,14 @@ class Lattice:
         """Nodal forces (n, 3) N on the lattice nodes -> the work-equivalent mesh forces."""
         return f if self.node_map is None else self.node_map.T @ f
 
+    def mirror_copies(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """points (p, 3) and their mirror images as (1 + images, p, 3), with each copy's
+        sense (1 + images,): -1 for an odd image, whose vortices run backwards (the
+        kernels' copies)."""
+        images = [image for _, image in _images(points, self.mirrors)]
+        sense = [1.0] + [-1.0 if mi.odd else 1.0 for mi in self.mirrors]
+        return np.stack([points, *images]), np.array(sense)
+
     @functools.cached_property
     def dof_map(self) -> sp.csr_matrix | None:
         """W expanded to coordinates (3n, 3n): x_v.ravel() = dof_map @ x.ravel() (built once
@@ -271,19 +279,6 @@ def _images(points: np.ndarray, mirrors: tuple[Mirror, ...]):
         yield mi, points * np.asarray(mi.scale) + np.asarray(mi.offset)
 
 
-def _all_segments(lattice: Lattice, xv: np.ndarray):
-    """Real and image bound segments on lattice nodes xv: the nodes with their images
-    (n (1 + images), 3), each segment's end nodes in them (S, 2), real index (S,)."""
-    n = len(xv)
-    ends = lattice.seg_nodes
-    nodes, E, idx = [xv], [ends], [np.arange(len(ends))]
-    for k, (mi, image) in enumerate(_images(xv, lattice.mirrors), start=1):
-        nodes.append(image)
-        E.append(k * n + (ends[:, ::-1] if mi.odd else ends))   # an odd image runs backwards
-        idx.append(idx[0])
-    return np.vstack(nodes), np.ascontiguousarray(np.vstack(E), dtype=np.int64), np.concatenate(idx)
-
-
 def leg_starts(lattice: Lattice, xv: np.ndarray) -> np.ndarray:
     """(t, 3) m: where the semi-infinite legs start: the trailing-edge lattice nodes, or the
     ends of a relaxed wake's chains."""
@@ -291,23 +286,19 @@ def leg_starts(lattice: Lattice, xv: np.ndarray) -> np.ndarray:
     return p if lattice.wake is None else p + lattice.wake.offsets[:, -1]
 
 
-def _all_legs(lattice: Lattice, xv: np.ndarray, direction: np.ndarray):
-    """Real and image wake legs: start (L, 3), unit direction (L, 3), real index, sign."""
-    p = leg_starts(lattice, xv)
-    P, U, idx, sgn = [p], [direction], [np.arange(len(p))], [np.ones(len(p))]
-    for mi, ip in _images(p, lattice.mirrors):
-        P.append(ip)
-        U.append(direction * np.asarray(mi.scale))
-        idx.append(idx[0])
-        sgn.append(np.full(len(p), -1.0 if mi.odd else 1.0))
-    return np.vstack(P), np.vstack(U), np.concatenate(idx), np.concatenate(sgn)
+def _leg_copies(lattice: Lattice, xv: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The wake legs and their images: starts (1 + images, t, 3) m and unit directions
+    (1 + images, t, 3), in the copies of Lattice.mirror_copies."""
+    p, _ = lattice.mirror_copies(leg_starts(lattice, xv))
+    u = np.stack([direction] + [direction * np.asarray(mi.scale) for mi in lattice.mirrors])
+    return p, u
 
 
-def _cores(lattice: Lattice, xv: np.ndarray, leg_index: np.ndarray) -> tuple[float, np.ndarray]:
-    """Kernel core arguments: the segments' relative radius and the legs' radii (L,) m
-    (indexed like _all_legs); no cores (zeros) for the paper lattice."""
+def _cores(lattice: Lattice, xv: np.ndarray) -> tuple[float, np.ndarray]:
+    """Kernel core arguments: the segments' relative radius and the legs' radii (t,) m
+    (those of every copy); no cores (zeros) for the paper lattice."""
     if lattice.kind == "paper":
-        return 0.0, np.zeros(len(leg_index))
+        return 0.0, np.zeros(len(lattice.te_nodes))
     sides = np.linalg.norm(xv[lattice.te_sides[:, 1]] - xv[lattice.te_sides[:, 0]], axis=1)
     total = np.zeros(len(xv))
     count = np.zeros(len(xv))
@@ -315,7 +306,7 @@ def _cores(lattice: Lattice, xv: np.ndarray, leg_index: np.ndarray) -> tuple[flo
         np.add.at(total, lattice.te_sides[:, k], sides)
         np.add.at(count, lattice.te_sides[:, k], 1.0)
     mean = total[lattice.te_nodes] / np.maximum(count[lattice.te_nodes], 1.0)
-    return SEGMENT_CORE, LEG_CORE * mean[leg_index]
+    return SEGMENT_CORE, LEG_CORE * mean
 
 
 def wake_directions(lattice: Lattice, xv: np.ndarray, onset) -> np.ndarray:
@@ -369,20 +360,55 @@ def control_points(lattice: Lattice, xv: np.ndarray, onset) -> tuple[np.ndarray,
     return base + tau[:, None] * shift, nrm, area
 
 
+@dataclass(frozen=True, eq=False)
+class _Vortices:
+    """The lattice's vortices on one shape as the kernels take them: lattice nodes with
+    their images (c, n, 3) m and each copy's sense (c,) (Lattice.mirror_copies), wake legs' starts
+    and unit directions (c, t, 3), the segments' relative core radius and the legs' radii
+    (t,) m (_cores)."""
+
+    nodes: np.ndarray
+    sense: np.ndarray
+    leg_p: np.ndarray
+    leg_u: np.ndarray
+    core: float
+    leg_core: np.ndarray
+
+
+def _vortices(lattice: Lattice, xv: np.ndarray, onset) -> _Vortices:
+    nodes, sense = lattice.mirror_copies(xv)
+    leg_p, leg_u = _leg_copies(lattice, xv, wake_directions(lattice, xv, onset))
+    return _Vortices(nodes, sense, leg_p, leg_u, *_cores(lattice, xv))
+
+
+def _work(lattice: Lattice, vort: _Vortices, points: np.ndarray) -> int:
+    """Point-vortex evaluations of one kernel call (kernels.threads_for)."""
+    return len(points) * len(vort.sense) * (len(lattice.seg_nodes) + len(lattice.te_nodes))
+
+
+def _influence(lattice: Lattice, xv: np.ndarray, cp: np.ndarray, nrm: np.ndarray, vort: _Vortices) -> np.ndarray:
+    with kernels.threads_for(_work(lattice, vort, cp)):
+        aic = kernels.influence_matrix(cp, nrm, vort.nodes, lattice.seg_nodes, lattice.seg_elem, lattice.seg_sign,
+                                       vort.leg_p, vort.leg_u, lattice.leg_elem, lattice.leg_sign, vort.sense,
+                                       vort.core, vort.leg_core)
+    return aic if lattice.wake is None else aic + wake_mod.chain_influence(lattice, xv, cp, nrm)
+
+
+def _induced(lattice: Lattice, xv: np.ndarray, vort: _Vortices, points: np.ndarray, seg_gamma: np.ndarray,
+             leg_gamma: np.ndarray) -> np.ndarray:
+    with kernels.threads_for(_work(lattice, vort, points)):
+        v = kernels.induced_velocity(points, vort.nodes, lattice.seg_nodes, seg_gamma, vort.leg_p, vort.leg_u,
+                                     leg_gamma, vort.sense, vort.core, vort.leg_core)
+    return v if lattice.wake is None else v + wake_mod.chain_induced(lattice, xv, points, leg_gamma)
+
+
 def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
     """Aerodynamic influence matrix (m, m), 1/m, for mesh node positions x (n, 3) m:
     normal velocity at control point i per unit loop strength of element j, images and
     wake included."""
     xv = lattice.lattice_nodes(x)
     cp, nrm, _ = control_points(lattice, xv, onset)
-    X, E, sidx = _all_segments(lattice, xv)
-    P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
-    core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(cp) * (len(E) + len(P))):
-        aic = kernels.influence_matrix(cp, nrm, X, E, lattice.seg_elem[sidx], lattice.seg_sign[sidx],
-                                       P, U, lattice.leg_elem[lidx], lattice.leg_sign[lidx] * lsgn[:, None],
-                                       core, leg_core)
-    return aic if lattice.wake is None else aic + wake_mod.chain_influence(lattice, xv, cp, nrm)
+    return _influence(lattice, xv, cp, nrm, _vortices(lattice, xv, onset))
 
 
 def rhs(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
@@ -397,13 +423,18 @@ def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
     density rho (kg/m^3), and compute loads. The loop strengths come from a single-
     precision LU refined in double precision (refined_solve); a matrix too ill-conditioned
     for that takes the double-precision LU with its singularity test. The solution carries
-    no factors (a rigid solve needs no derivatives; the coupled solve factors its own)."""
-    aic = influence(lattice, x, onset)
-    b = rhs(lattice, x, onset)
+    no factors (a rigid solve needs no derivatives; the coupled solve factors its own).
+    The geometry (lattice nodes, control points, vortex copies) is computed once and
+    shared by the influence matrix, the right-hand side and the loads."""
+    xv = lattice.lattice_nodes(x)
+    cp, nrm, area = control_points(lattice, xv, onset)
+    vort = _vortices(lattice, xv, onset)
+    aic = _influence(lattice, xv, cp, nrm, vort)
+    b = -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
     gamma = refined_solve(aic, b)
     if gamma is None:
         gamma = scipy.linalg.lu_solve(factor(aic, overwrite=True), b, check_finite=False)
-    return loads(lattice, x, onset, rho, gamma)
+    return _loads(lattice, xv, (cp, nrm, area), vort, onset, rho, gamma)
 
 
 def _checked_norm(aic: np.ndarray, norm: str) -> float:
@@ -481,20 +512,20 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
     leading-edge suction, in proportion to their suction, so that the force the membrane
     feels has the far-field induced drag. `near_field_drag` keeps the uncorrected value."""
     xv = lattice.lattice_nodes(x)
-    cp, normals, areas = control_points(lattice, xv, onset)
+    geometry = control_points(lattice, xv, onset)
+    return _loads(lattice, xv, geometry, _vortices(lattice, xv, onset), onset, rho, gamma, factors)
+
+
+def _loads(lattice: Lattice, xv: np.ndarray, geometry: tuple, vort: _Vortices, onset, rho: float,
+           gamma: np.ndarray, factors=None) -> VLMSolution:
+    """loads() on lattice nodes xv with their control_points() and _vortices() given."""
+    cp, normals, areas = geometry
     g_pad = np.append(gamma, 0.0)  # element -1 -> strength 0
     seg_gamma = (lattice.seg_sign * g_pad[lattice.seg_elem]).sum(axis=1)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    u = wake_directions(lattice, xv, onset)
-    X, E, sidx = _all_segments(lattice, xv)
-    P, U, lidx, lsgn = _all_legs(lattice, xv, u)
     a, b = xv[lattice.seg_nodes[:, 0]], xv[lattice.seg_nodes[:, 1]]
     mid = 0.5 * (a + b)
-    core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(mid) * (len(E) + len(P))):
-        induced = kernels.induced_velocity(mid, X, E, seg_gamma[sidx], P, U, leg_gamma[lidx] * lsgn, core, leg_core)
-    if lattice.wake is not None:
-        induced = induced + wake_mod.chain_induced(lattice, xv, mid, leg_gamma)
+    induced = _induced(lattice, xv, vort, mid, seg_gamma, leg_gamma)
     vel = onset.velocity(mid) + induced
     f_seg = rho * seg_gamma[:, None] * np.cross(vel, b - a)
 
@@ -549,13 +580,7 @@ def induced_at(lattice: Lattice, x: np.ndarray, onset, sol: VLMSolution, points:
     xv = lattice.lattice_nodes(x)
     g_pad = np.append(sol.gamma, 0.0)
     leg_gamma = (lattice.leg_sign * g_pad[lattice.leg_elem]).sum(axis=1)
-    X, E, sidx = _all_segments(lattice, xv)
-    P, U, lidx, lsgn = _all_legs(lattice, xv, wake_directions(lattice, xv, onset))
-    core, leg_core = _cores(lattice, xv, lidx)
-    with kernels.threads_for(len(points) * (len(E) + len(P))):
-        v = kernels.induced_velocity(points, X, E, sol.segment_strength[sidx], P, U, leg_gamma[lidx] * lsgn,
-                                     core, leg_core)
-    return v if lattice.wake is None else v + wake_mod.chain_induced(lattice, xv, points, leg_gamma)
+    return _induced(lattice, xv, _vortices(lattice, xv, onset), points, sol.segment_strength, leg_gamma)
 
 
 def trefftz_drag(lattice: Lattice, xv: np.ndarray, onset, rho: float, gamma: np.ndarray,

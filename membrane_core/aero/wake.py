@@ -64,45 +64,36 @@ def straight_wake(lattice, xv: np.ndarray, onset, chord: float, leg_core: float)
     return Wake(offsets=h * k[None, :, None] * u[:, None, :], step=h, core=leg_core / h)
 
 
-def _with_images(lattice, points: np.ndarray, ends: np.ndarray):
-    """Chain nodes (P, 3) and segment ends (S, 2) with the mirror images appended (an odd
-    image runs backwards), and each segment's chain index (S,)."""
-    n = len(points)
-    nodes, E = [points], [ends]
-    for k, mi in enumerate(lattice.mirrors, start=1):
-        nodes.append(points * np.asarray(mi.scale) + np.asarray(mi.offset))
-        E.append(k * n + (ends[:, ::-1] if mi.odd else ends))
-    return np.vstack(nodes), np.ascontiguousarray(np.vstack(E), dtype=np.int64)
-
-
 def _chain_segments(lattice, xv: np.ndarray):
-    """All chain segments: nodes (with images), ends, and the leg each belongs to."""
+    """All chain segments: the chain points with their mirror images (c, P, 3) and each
+    copy's sense (c,) (vlm.Lattice.mirror_copies), the segments' ends (S, 2) and the leg
+    each belongs to (S,)."""
     p = chain_points(lattice, xv)
     t, k1, _ = p.shape
     base = (np.arange(t)[:, None] * k1 + np.arange(k1 - 1)[None, :]).ravel()
     ends = np.column_stack([base, base + 1])
     leg = np.repeat(np.arange(t), k1 - 1)
-    nodes, E = _with_images(lattice, p.reshape(-1, 3), ends)
-    return nodes, E, np.tile(leg, 1 + len(lattice.mirrors))
+    nodes, sense = lattice.mirror_copies(p.reshape(-1, 3))
+    return nodes, sense, ends, leg
 
 
 def chain_influence(lattice, xv: np.ndarray, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """(m, m) 1/m: normal velocity at points (m, 3) along normals per unit loop strength
     through the chains (the tails are vlm's wake legs)."""
-    nodes, E, leg = _chain_segments(lattice, xv)
-    none = np.zeros((0, 3))
-    with kernels.threads_for(len(points) * len(E)):
+    nodes, sense, E, leg = _chain_segments(lattice, xv)
+    none = np.zeros((len(sense), 0, 3))
+    with kernels.threads_for(len(points) * len(sense) * len(E)):
         return kernels.influence_matrix(points, normals, nodes, E, lattice.leg_elem[leg], lattice.leg_sign[leg],
-                                        none, none, np.zeros((0, 2), np.int64), np.zeros((0, 2)),
+                                        none, none, np.zeros((0, 2), np.int64), np.zeros((0, 2)), sense,
                                         lattice.wake.core, np.zeros(0))
 
 
 def chain_induced(lattice, xv: np.ndarray, points: np.ndarray, leg_gamma: np.ndarray) -> np.ndarray:
     """(p, 3) m/s induced at points (p, 3) by the chains with leg strengths leg_gamma (t,)."""
-    nodes, E, leg = _chain_segments(lattice, xv)
-    none = np.zeros((0, 3))
-    with kernels.threads_for(len(points) * len(E)):
-        return kernels.induced_velocity(points, nodes, E, leg_gamma[leg], none, none, np.zeros(0),
+    nodes, sense, E, leg = _chain_segments(lattice, xv)
+    none = np.zeros((len(sense), 0, 3))
+    with kernels.threads_for(len(points) * len(sense) * len(E)):
+        return kernels.induced_velocity(points, nodes, E, leg_gamma[leg], none, none, np.zeros(0), sense,
                                         lattice.wake.core, np.zeros(0))
 
 
