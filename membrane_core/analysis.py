@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from .aero import vlm
+from .aero.kernels import one_blas_thread
 from .io.case import Case, CaseError, FlowSpec, build_mesh, reference_values
 from .solve.coupled import AeroelasticModel, CoupledResult, solve_coupled
 from .aero.flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
@@ -286,22 +287,6 @@ def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[Aer
                              aero_stiffness=case.solver.aero_stiffness,
                              geometry_tolerance=1e-3 * case.solver.tolerance * chord)
     return model, mesh
-
-
-_BLAS = None
-
-
-def one_blas_thread():
-    """Context: the dense linear algebra of a coupled solve on one BLAS thread. Its
-    matrices (influence matrix, dense tangent: up to a few thousand rows) gain little from
-    threads, and on a shared machine a thread pool costs more than it gains (measured on
-    2 busy cores: LU of 1024 x 1024 0.12 s with the default threads, 0.05 s with one). The
-    same thread count also gives the same rounding as a sweep and the FMU worker."""
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-        _BLAS = ThreadpoolController()       # scanning the loaded libraries costs ~2 ms: once
-    return _BLAS.limit(limits=1, user_api="blas")
 
 
 def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,

@@ -1,4 +1,5 @@
-"""Compiled Biot-Savart kernels (numba): the O(N^2) part of the vortex lattice.
+"""Compiled Biot-Savart kernels (numba): the O(N^2) part of the vortex lattice, and the
+thread counts the lattice's kernels and dense linear algebra run with.
 
 Compiled code is cached on disk in a folder named by the hash of this file's content
 (under $XDG_CACHE_HOME or ~/.cache, membrane-wing/numba), so every copy of the package -
@@ -328,3 +329,21 @@ def threads_for(work: int):
         yield
     finally:
         numba.set_num_threads(previous)
+
+
+_BLAS = None
+
+
+def one_blas_thread():
+    """Context: dense linear algebra (the influence LU, the coupled tangent) on one BLAS
+    thread. These matrices (up to a few thousand rows) gain little from threads, and on a
+    shared machine a thread pool costs more than it gains: measured on 2 busy cores, LU of
+    1024 x 1024 0.12 s with the default threads, 0.05 s with one; the single-precision LU
+    of the 2016-element rigid lattice 0.056 s with one, 0.08-0.25 s with two. One thread
+    also gives every process - a sweep worker, the FMU worker, a machine with more cores -
+    the same rounding."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+        _BLAS = ThreadpoolController()       # scanning the loaded libraries costs ~2 ms: once
+    return _BLAS.limit(limits=1, user_api="blas")

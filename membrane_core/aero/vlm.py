@@ -422,8 +422,9 @@ def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
     """Solve the lattice on mesh node positions x (n, 3) m in the given onset (m/s), air
     density rho (kg/m^3), and compute loads. The loop strengths come from a single-
     precision LU refined in double precision (refined_solve); a matrix too ill-conditioned
-    for that takes the double-precision LU with its singularity test. The solution carries
-    no factors (a rigid solve needs no derivatives; the coupled solve factors its own).
+    for that takes the double-precision LU with its singularity test, both on one BLAS
+    thread (kernels.one_blas_thread), as in the coupled solve. The solution carries no
+    factors (a rigid solve needs no derivatives; the coupled solve factors its own).
     The geometry (lattice nodes, control points, vortex copies) is computed once and
     shared by the influence matrix, the right-hand side and the loads."""
     xv = lattice.lattice_nodes(x)
@@ -431,9 +432,10 @@ def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
     vort = _vortices(lattice, xv, onset)
     aic = _influence(lattice, xv, cp, nrm, vort)
     b = -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
-    gamma = refined_solve(aic, b)
-    if gamma is None:
-        gamma = scipy.linalg.lu_solve(factor(aic, overwrite=True), b, check_finite=False)
+    with kernels.one_blas_thread():
+        gamma = refined_solve(aic, b)
+        if gamma is None:
+            gamma = scipy.linalg.lu_solve(factor(aic, overwrite=True), b, check_finite=False)
     return _loads(lattice, xv, (cp, nrm, area), vort, onset, rho, gamma)
 
 
