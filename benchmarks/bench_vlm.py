@@ -18,6 +18,7 @@ cases do; each unknown then costs twice the Biot-Savart work).
 from __future__ import annotations
 
 import argparse
+import ctypes
 import subprocess
 import sys
 import time
@@ -50,11 +51,21 @@ def rss_mb() -> float:
     return peers._rss_mb()[1] or float("nan")
 
 
+def _release_free_heap() -> None:
+    """Hand the heap freed by earlier solves back to the system (glibc malloc_trim), so the
+    RSS growth of the timed solves is their own peak and not zero because they reuse it."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):   # not glibc: the growth may then read low
+        pass
+
+
 def time_ours(mesh, symmetry, kind="quarter-chord"):
     onset = wing_onset(1.0, ALPHA)
     lattice = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
     vlm.solve(lattice, mesh.nodes, onset, 1.0)  # warm-up (JIT already cached on disk)
     times = []
+    _release_free_heap()
     peers._reset_hwm()
     before = peers._rss_mb()[0]
     for _ in range(3):
@@ -86,7 +97,8 @@ def main() -> None:
     print(f"versions: {peers.peer_versions()}")
     print(f"first call in a fresh process (import + JIT load + solve): {first_call_seconds():.2f} s")
     header = (f"{'unknowns':>8} | {'paper full':>10} {'ours full':>10} {'ours half':>10} | {'asb':>8} {'avl':>8} | "
-              f"{'asb/ours':>8} {'avl/ours':>8} | {'mem ours':>8} {'mem asb':>8} {'mem avl':>8} | "
+              f"{'asb/full':>8} {'avl/full':>8} {'asb/half':>8} {'avl/half':>8} | "
+              f"{'mem full':>8} {'mem half':>8} {'mem asb':>8} {'mem avl':>8} | "
               f"{'CL full':>7} {'CL half':>7} {'CL avl':>7}")
     print(header)
     print("-" * len(header))
@@ -100,12 +112,15 @@ def main() -> None:
         avl = peers.run_avl(HALF, pc, ps, ALPHA)
         print(f"{n:>8} | {paper_full['time_s']:>9.3f}s {ours_full['time_s']:>9.3f}s {ours_half['time_s']:>9.3f}s | "
               f"{asb['time_s']:>7.3f}s {avl['time_s']:>7.3f}s | "
-              f"{asb['time_s'] / ours_full['time_s']:>8.1f} {avl['time_s'] / ours_full['time_s']:>8.1f} | "
-              f"{ours_full['peak_mem_mb']:>7.0f}M {asb['peak_mem_mb']:>7.0f}M {avl['peak_mem_mb']:>7.0f}M | "
+              f"{asb['time_s'] / ours_full['time_s']:>8.1f} {avl['time_s'] / ours_full['time_s']:>8.1f} "
+              f"{asb['time_s'] / ours_half['time_s']:>8.1f} {avl['time_s'] / ours_half['time_s']:>8.1f} | "
+              f"{ours_full['peak_mem_mb']:>7.0f}M {ours_half['peak_mem_mb']:>7.0f}M "
+              f"{asb['peak_mem_mb']:>7.0f}M {avl['peak_mem_mb']:>7.0f}M | "
               f"{ours_full['CL']:>7.4f} {ours_half['CL']:>7.4f} {avl['CL']:>7.4f}   "
               f"(ours full {full.n_elements}, half {half.n_elements}, peers {asb['n_unknowns']}/{avl['n_unknowns']})",
               flush=True)
-    print("ratios are peer time / our full-wing time at equal unknowns; mem = peak RSS growth during the solve")
+    print("ratios are peer time / our full-wing (no image) or half-wing (y = 0 image) time at equal unknowns; "
+          "mem = peak RSS growth during the solve")
 
 
 if __name__ == "__main__":

@@ -158,6 +158,51 @@ def test_node_shared_kernels_equal_the_segment_formula(core):
             np.testing.assert_allclose(A[:, j], np.einsum("ij,ij->i", expected, normals), rtol=1e-11, atol=1e-13)
 
 
+def test_kernel_results_do_not_depend_on_blocks_or_threads():
+    """The kernels take the control points in blocks (kernels._LANES) and split them over
+    threads; a point's row of the influence matrix and its induced velocity must be the
+    same bits whichever block it falls in, whatever the thread count (a sweep worker, the
+    FMU worker and a many-core machine must agree). Half arrow wing with its y = 0 image,
+    quarter-chord lattice (cores on)."""
+    import numba
+    from membrane_core.aero import kernels
+    from membrane_core.aero.flow import wing_onset
+    from membrane_core.io.mesh import planform
+    mesh = planform([[0, 0, 0], [2, 0, 0], [2.25, 2.25, 0], [2.25, 2.25, 0]], (8, 16))
+    onset = wing_onset(1.0, 4.0)
+    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
+                            flow=onset.velocity(mesh.nodes))
+    xv = lat.lattice_nodes(mesh.nodes)
+    cp, nrm, _ = vlm.control_points(lat, xv, onset)
+    vort = vlm._vortices(lat, xv, onset)
+    gamma = np.random.default_rng(5).standard_normal(len(lat.seg_nodes))
+    leg_gamma = np.random.default_rng(6).standard_normal(len(lat.te_nodes))
+
+    def matrix(points, normals):
+        return kernels.influence_matrix(points, normals, vort.nodes, lat.seg_nodes, lat.seg_elem, lat.seg_sign,
+                                        vort.leg_p, vort.leg_u, lat.leg_elem, lat.leg_sign, vort.sense,
+                                        vort.core, vort.leg_core)
+
+    def velocity(points):
+        return kernels.induced_velocity(points, vort.nodes, lat.seg_nodes, gamma, vort.leg_p, vort.leg_u,
+                                        leg_gamma, vort.sense, vort.core, vort.leg_core)
+
+    m = len(cp)
+    assert m > 3 * kernels._LANES
+    A, v = matrix(cp, nrm), velocity(cp)
+    # the points renumbered so that every block boundary falls elsewhere (columns stay the elements)
+    shifted = np.roll(np.arange(m), -47)
+    assert np.array_equal(matrix(cp[shifted], nrm[shifted]), A[shifted])
+    assert np.array_equal(velocity(cp[shifted]), v[shifted])
+    assert np.array_equal(velocity(cp[:47]), v[:47])
+    previous = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        assert np.array_equal(matrix(cp, nrm), A) and np.array_equal(velocity(cp), v)
+    finally:
+        numba.set_num_threads(previous)
+
+
 def test_krylov_steps_give_the_dense_newton_solution(monkeypatch):
     """The full tangent solved by GMRES (LatticeTangent) against the same solve with every
     step taken by the dense LU of the formed tangent, as before: the same Newton iterations
