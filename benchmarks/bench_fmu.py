@@ -1,7 +1,7 @@
 """MembraneWing.fmu driven by fmpy: start-up, step times, FMI-layer overhead, a 100-step
 co-simulation and resident memory over a long run.
 
-Meshes: the built-in mainsail (divisions = [10]) and a small copy (divisions = [6]).
+Meshes: the built-in mainsail (divisions = [40]) and a small copy (divisions = [6]).
 Each measurement runs in its own Python process (this script re-invoked with --worker),
 so imports, the FMU's solver-worker start-up and the numba kernel-cache load are counted
 and one measurement cannot warm the next.
@@ -332,8 +332,8 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="bench_fmu_"))
     small_case = tmp / "mainsail-small.toml"
     text = MAINSAIL.read_text()
-    assert "divisions = [10]" in text
-    small_case.write_text(text.replace("divisions = [10]", "divisions = [6]"))
+    assert "divisions = [40]" in text
+    small_case.write_text(text.replace("divisions = [40]", "divisions = [6]"))
     meshes = {}
     for label, case in (("mainsail", "mainsail"), ("small", str(small_case))):
         t0 = time.perf_counter()

@@ -44,10 +44,11 @@ def check(ok: bool, what: str) -> None:
         raise SystemExit(f"trim_study: check failed: {what}")
 
 
-def run(out: Path) -> dict:
+def run(out: Path, divisions: int | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     csv_path, plot = out / "trim_study.csv", out / "trim_study.png"
-    rc = cli.main(["sweep", "mainsail", "--set", "flow.aws=8", "--set", f"{AWA}=30,40",
+    mesh = [] if divisions is None else ["--set", f"mesh.divisions=[{divisions}]"]
+    rc = cli.main(["sweep", "mainsail", *mesh, "--set", "flow.aws=8", "--set", f"{AWA}=30,40",
                    "--set", f"{SHEET}=0.05:-0.05:-0.025", "--csv", str(csv_path), "--plot", str(plot),
                    "--no-progress"])
     check(rc == 0, f"the sweep exited with {rc}")
@@ -81,7 +82,7 @@ def run(out: Path) -> dict:
         rel = (f["ce_height"][i] - TACK_Z) / LUFF
         check(0.2 < rel < 4 / (3 * math.pi), f"CE at {rel:.3f} of the luff (point {i})")
     sail_plot, sail_json = out / "trim_sail.png", out / "trim_sail.json"
-    rc = cli.main(["solve", "mainsail", "--set", "flow.aws=8", "--set", f"{AWA}=30", "--set", f"{SHEET}=-0.05",
+    rc = cli.main(["solve", "mainsail", *mesh, "--set", "flow.aws=8", "--set", f"{AWA}=30", "--set", f"{SHEET}=-0.05",
                    "--plot", str(sail_plot), "--json", str(sail_json)])
     check(rc == 0, f"the solve exited with {rc}")
     sail = json.loads(sail_json.read_text())
@@ -96,7 +97,11 @@ def run(out: Path) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/trim_study", help="output folder (default: out/trim_study)")
-    run(Path(ap.parse_args(argv).out))
+    ap.add_argument("--divisions", type=int,
+                    help="mesh divisions (default: the case's own, 1600 elements; 10 runs in seconds, "
+                         "forces about 15 % low)")
+    args = ap.parse_args(argv)
+    run(Path(args.out), args.divisions)
     return 0
 
 

@@ -40,10 +40,11 @@ def check(ok: bool, what: str) -> None:
         raise SystemExit(f"vpp_polar: check failed: {what}")
 
 
-def run(out: Path, workers: int = 2) -> dict:
+def run(out: Path, workers: int = 2, divisions: int | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     csv_path, table, plot = out / "vpp_sweep.csv", out / "vpp_table.csv", out / "vpp_polar.png"
-    argv = ["sweep", "mainsail", "--set", "flow.aws=" + ",".join(map(str, AWS)), "--set", "flow.awa_deg=20:45:5",
+    mesh = [] if divisions is None else ["--set", f"mesh.divisions=[{divisions}]"]
+    argv = ["sweep", "mainsail", *mesh, "--set", "flow.aws=" + ",".join(map(str, AWS)), "--set", "flow.awa_deg=20:45:5",
             "--csv", str(csv_path), "--vpp", str(table), "--plot", str(plot), "--no-progress"]
     if workers > 1:
         argv += ["--workers", str(workers)]
@@ -82,8 +83,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/vpp_polar", help="output folder (default: out/vpp_polar)")
     ap.add_argument("--workers", type=int, default=2, help="dask workers (1: in-process)")
+    ap.add_argument("--divisions", type=int,
+                    help="mesh divisions (default: the case's own, 1600 elements; 10 runs in seconds, "
+                         "forces about 15 % low)")
     a = ap.parse_args(argv)
-    run(Path(a.out), a.workers)
+    run(Path(a.out), a.workers, a.divisions)
     return 0
 
 

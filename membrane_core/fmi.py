@@ -26,7 +26,7 @@ from .structure.model import StructureError
 
 CASE_FILE = "case.toml"
 DEFAULT_MAX_ITERATIONS = 400   # a warm step takes 0-30; steps that failed took 737-1854
-DEFAULT_MAX_STEP_TIME = 15.0   # s; a warm mainsail step takes about 0.3 s
+DEFAULT_MAX_STEP_TIME = 60.0   # s; a warm step of the built-in mainsail (1600 elements) takes about 2 s, a cold one 10-15 s
 
 # unit name -> SI base-unit exponents (kg, m, s) and factor to SI
 UNITS = {

@@ -126,7 +126,7 @@ def test_mould_outside_the_sail_is_refused(tmp_path):
 def test_designed_mainsail_converges_from_its_mould_and_keeps_its_camber():
     """The built-in mainsail (designed, stress-free) converges at its own wind; the flying
     sections bulge to leeward (positive camber) with the draft inside the chord."""
-    r = solve(load_case("mainsail"))
+    r = solve(load_case("mainsail", ["mesh.divisions=[10]"]))
     assert r.converged
     assert len(r.sections) == 3
     for s in r.sections:
@@ -183,7 +183,7 @@ def test_the_fmu_bundles_the_mould(tmp_path):
     head, rest = text.split("[design]", 1)
     rest = rest[rest.index("[sets]"):]
     case = tmp_path / "moulded.toml"
-    case.write_text(f"{head}[design]\nmould = \"mould.obj\"\n\n{rest}".replace("divisions = [10]", "divisions = [6]"))
+    case.write_text(f"{head}[design]\nmould = \"mould.obj\"\n\n{rest}".replace("divisions = [40]", "divisions = [6]"))
     fmu = build(str(case), tmp_path / "M.fmu")
     with zipfile.ZipFile(fmu) as z:
         assert "resources/mould.obj" in z.namelist()

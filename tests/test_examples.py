@@ -16,16 +16,18 @@ ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("script, outputs, words", [
-    ("trim_study.py", ["trim_study.png", "trim_sail.png", "trim_study.csv"], "clew dz"),
-    ("vpp_polar.py", ["vpp_polar.png", "vpp_table.csv", "vpp_sweep.csv"], "AWS  AWA"),
+# The mainsail examples run here on its 100-element mesh (--divisions 10): their checks are
+# about the workflow, not the mesh; at the default 1600 elements they take minutes.
+@pytest.mark.parametrize("script, outputs, words, extra", [
+    ("trim_study.py", ["trim_study.png", "trim_sail.png", "trim_study.csv"], "clew dz", ["--divisions", "10"]),
+    ("vpp_polar.py", ["vpp_polar.png", "vpp_table.csv", "vpp_sweep.csv"], "AWS  AWA", ["--divisions", "10"]),
     ("hang_glider_ae.py", ["hang_glider_ae.png", "hang_glider_ae.csv", "hang_glider_rigid.csv"],
-     "lift loss ratio per decade"),
-    ("sail_design.py", ["sail_sections.png", "sail_design.json"], "flying camber/draft"),
+     "lift loss ratio per decade", []),
+    ("sail_design.py", ["sail_sections.png", "sail_design.json"], "flying camber/draft", []),
 ])
-def test_guide_example_runs_and_passes_its_checks(script, outputs, words, tmp_path):
+def test_guide_example_runs_and_passes_its_checks(script, outputs, words, extra, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--out", str(tmp_path)],
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--out", str(tmp_path), *extra],
                        capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     assert words in p.stdout and "check failed" not in p.stdout + p.stderr

@@ -24,7 +24,7 @@ if c_compiler() is None:
 
 ROOT = Path(__file__).parents[1]
 HOST = ROOT / "native" / "fmi2_test_host.c"
-SMALL = (ROOT / "membrane_core" / "cases" / "mainsail.toml").read_text().replace("divisions = [10]", "divisions = [6]")
+SMALL = (ROOT / "membrane_core" / "cases" / "mainsail.toml").read_text().replace("divisions = [40]", "divisions = [6]")
 CC = c_compiler()
 
 

@@ -10,7 +10,7 @@ import pytest
 from membrane_core import cosim, fmi
 
 SMALL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text() \
-    .replace("divisions = [10]", "divisions = [6]")
+    .replace("divisions = [40]", "divisions = [6]")
 
 
 @pytest.fixture()

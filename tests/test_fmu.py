@@ -29,7 +29,7 @@ if c_compiler() is None:
                 allow_module_level=True)
 
 MAINSAIL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text()
-SMALL = MAINSAIL.replace("divisions = [10]", "divisions = [6]")
+SMALL = MAINSAIL.replace("divisions = [40]", "divisions = [6]")
 
 
 @pytest.fixture(scope="module")

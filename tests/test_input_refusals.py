@@ -123,7 +123,7 @@ def test_a_far_point_may_be_allowed_with_tol():
 
 def test_a_solve_that_does_not_converge_exits_3_with_its_json(tmp_path, capsys):
     out = tmp_path / "r.json"
-    rc = main(["solve", "mainsail", "--set", "material.Ed=1e300", "--json", str(out)])
+    rc = main(["solve", "mainsail", "--set", "mesh.divisions=[10]", "--set", "material.Ed=1e300", "--json", str(out)])
     err = capsys.readouterr().err
     assert rc == 3
     data = json.loads(out.read_text())

@@ -20,7 +20,7 @@ if c_compiler() is None:
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "vpp_cosim"
 MAINSAIL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.toml").read_text()
-SMALL = MAINSAIL.replace("divisions = [10]", "divisions = [6]")
+SMALL = MAINSAIL.replace("divisions = [40]", "divisions = [6]")
 
 
 def _load(name):

@@ -23,7 +23,10 @@ LATTICE = "aero.lattice=quarter-chord"
 # bending, a 0.05 m clew ring, 2601 elements; triangular-sail.toml). The paper's sail has none of
 # these: no bending, a point clew and the 36-element mesh (its lattice is LATTICE above).
 PAPER_SAIL = ("material.bending=0", "restraint.1.radius=0", "mesh.divisions=[6]")
-PAPER_CASE_OVERRIDES = {"triangular-sail": PAPER_SAIL}
+# The Newton-rate table (newton_rates.py) runs every built-in case with three tangents; the
+# mainsail there keeps the 100-element mesh it was measured on (its 1600-element default
+# is for converged forces, not for comparing the tangents' rates).
+PAPER_CASE_OVERRIDES = {"triangular-sail": PAPER_SAIL, "mainsail": ("mesh.divisions=[10]",)}
 Q_CASE = 0.5 * RHO * SPEED**2          # 61.25 Pa, the built-in cases' dynamic pressure
 
 
