@@ -323,7 +323,12 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
 
 #: a mesh with more elements than this is solved from flat by mesh sequencing
 SEQUENCE_MIN_ELEMENTS = 150
-SEQUENCE_BUDGET = 30   # Newton iterations on the interpolated coarse solution before a fresh start
+# Newton iterations on the interpolated coarse solution before a fresh start. 60, not 30:
+# with 30 the built-in mainsail's frozen-lattice start from the coarse guess was cut off at
+# 784-2500 elements and plain Newton took over (784: 81 -> 60 iterations,
+# 5.2 -> 3.3 s; 1600: 79 -> 69, 9.9 -> 7.5 s; 2500: 95 -> 74, 23.2 -> 15.9 s; the
+# triangular sail and the sloop unchanged).
+SEQUENCE_BUDGET = 60
 SEQUENCE_TOLERANCE = 1e-4  # a coarse level need only be closer than its discretisation error
 
 
