@@ -323,12 +323,13 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
 
 #: a mesh with more elements than this is solved from flat by mesh sequencing
 SEQUENCE_MIN_ELEMENTS = 150
-# Newton iterations on the interpolated coarse solution before a fresh start. 60, not 30:
-# with 30 the built-in mainsail's frozen-lattice start from the coarse guess was cut off at
-# 784-2500 elements and plain Newton took over (784: 81 -> 60 iterations,
-# 5.2 -> 3.3 s; 1600: 79 -> 69, 9.9 -> 7.5 s; 2500: 95 -> 74, 23.2 -> 15.9 s; the
-# triangular sail and the sloop unchanged).
-SEQUENCE_BUDGET = 60
+# Newton iterations on the interpolated coarse solution before a fresh start. Measured with
+# 60: the built-in mainsail's frozen-lattice start is no longer cut off at 784-2500 elements
+# (1600: 79 -> 69 iterations, 9.9 -> 7.5 s; 2500: 95 -> 74, 23.2 -> 15.9 s), but at 1600
+# elements the cold solve then lands on a second stable equilibrium, 0.13-0.23 % from the
+# one the FMU's path reaches, and the FMU cross-check (tests/test_fmu.py) fails; kept at 30
+# (docs/convergence.md).
+SEQUENCE_BUDGET = 30
 SEQUENCE_TOLERANCE = 1e-4  # a coarse level need only be closer than its discretisation error
 
 
