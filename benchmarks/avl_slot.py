@@ -46,7 +46,7 @@ def geometry(names, n_span: int) -> str:
 
 
 def run(names, n_span: int) -> dict:
-    solver, _ = peers._avl_solver(geometry(names, n_span))
+    solver, _ = peers.avl_solver(geometry(names, n_span))
     solver.set_variable("alpha", ALPHA_DEG)
     solver.set_variable("beta", 0.0)
     solver.execute_run()

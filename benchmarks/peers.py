@@ -386,7 +386,7 @@ def _avl_geometry_text(corners, n_chord, n_span):
     return "\n".join(lines)
 
 
-def _avl_solver(geom_text):
+def avl_solver(geom_text):
     """Cached OVLSolver for this geometry text: (solver, info dict)."""
     if geom_text in _AVL_CACHE:
         return _AVL_CACHE[geom_text]
@@ -446,7 +446,7 @@ def run_avl(
             f"AVL limits exceeded: 2*n_chord*n_span = {2 * n_chord * n_span} (max {nvmax}), "
             f"2*n_span = {2 * n_span} strips (max {nsmax})"
         )
-    solver, info = _avl_solver(_avl_geometry_text(corners, n_chord, n_span))
+    solver, info = avl_solver(_avl_geometry_text(corners, n_chord, n_span))
     solver.set_variable("alpha", float(alpha_deg))
     solver.set_variable("beta", 0.0)
 

@@ -2,9 +2,8 @@
 polar given as its CDCL profile-drag function, on the rectangular AR-8 wing."""
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,19 +38,13 @@ SECTION
 
 
 def avl_forces(alpha_deg: float) -> dict:
-    optvl = pytest.importorskip("optvl")
-    fd, path = tempfile.mkstemp(suffix=".avl", prefix="cdcl_")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(AVL_WING)
-    # optvl refuses to load when its temp folder is importable (cwd = /tmp with '' on the path)
-    tmp = os.path.realpath(tempfile.gettempdir())
-    saved = list(sys.path)
-    sys.path[:] = [p for p in sys.path if os.path.realpath(p or os.getcwd()) != tmp]
+    pytest.importorskip("optvl")
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
     try:
-        s = optvl.OVLSolver(geo_file=path)
+        import peers          # the benchmarks' AVL loader (with optvl's temp-folder workaround)
     finally:
-        sys.path[:] = saved
-        os.remove(path)
+        sys.path.pop(0)
+    s, _ = peers.avl_solver(AVL_WING)
     s.set_variable("alpha", alpha_deg)
     s.set_variable("beta", 0.0)
     s.execute_run()

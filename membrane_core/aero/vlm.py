@@ -415,6 +415,11 @@ def rhs(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
     """No-penetration right-hand side (m,) m/s: minus the onset's normal component at the
     control points, for mesh node positions x."""
     cp, nrm, _ = control_points(lattice, lattice.lattice_nodes(x), onset)
+    return _no_penetration(onset, cp, nrm)
+
+
+def _no_penetration(onset, cp: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+    """rhs() at given control points cp and unit normals nrm (m, 3)."""
     return -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
 
 
@@ -431,7 +436,7 @@ def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
     cp, nrm, area = control_points(lattice, xv, onset)
     vort = _vortices(lattice, xv, onset)
     aic = _influence(lattice, xv, cp, nrm, vort)
-    b = -np.einsum("ij,ij->i", onset.velocity(cp), nrm)
+    b = _no_penetration(onset, cp, nrm)
     with kernels.one_blas_thread():
         gamma = refined_solve(aic, b)
         if gamma is None:

@@ -8,6 +8,7 @@ them is solve/structural.py.
 """
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Mapping, Sequence
@@ -174,20 +175,22 @@ def restraint_groups(mesh: Mesh, specs: Sequence[RestraintSpec]) -> list[Restrai
     return groups
 
 
-def reinforcement_factors(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> np.ndarray:
+def reinforcement_factors(mesh: Mesh, specs: Sequence[ReinforcementSpec],
+                          fractions: list[np.ndarray] | None = None) -> np.ndarray:
     """(m,) stiffness factor per element: the product over the patches of 1 + (factor - 1) f,
-    f the fraction of the element's area the patch covers (patch_fractions)."""
+    f the fraction of the element's area the patch covers (patch_fractions, or given)."""
     factor = np.ones(mesh.n_elements)
-    for r, f in zip(specs, patch_fractions(mesh, specs)):
+    for r, f in zip(specs, patch_fractions(mesh, specs) if fractions is None else fractions):
         factor *= 1.0 + (r.factor - 1.0) * f
     return factor
 
 
-def patch_bending(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> np.ndarray:
+def patch_bending(mesh: Mesh, specs: Sequence[ReinforcementSpec],
+                  fractions: list[np.ndarray] | None = None) -> np.ndarray:
     """(m,) bending stiffness per element, N m: the sum over the patches of their `bending`
-    times the fraction of the element they cover."""
+    times the fraction of the element they cover (patch_fractions, or given)."""
     B = np.zeros(mesh.n_elements)
-    for r, f in zip(specs, patch_fractions(mesh, specs)):
+    for r, f in zip(specs, patch_fractions(mesh, specs) if fractions is None else fractions):
         B += r.bending * f
     return B
 
@@ -212,13 +215,7 @@ def patch_fractions(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> list[np.n
         near = np.linalg.norm(P[:, :, None, :] - centres[None, None], axis=3).min(axis=(1, 2))
         fraction = np.zeros(mesh.n_elements)
         for e in np.flatnonzero(near <= r.radius + size):
-            k = int(min(96, max(8, np.ceil(8.0 * size[e] / r.radius))))
-            a, b = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-            keep = a + b <= k - 1
-            up = np.stack([a[keep] + 1 / 3, b[keep] + 1 / 3], 1) / k             # k(k+1)/2 upright cells
-            keep = a + b <= k - 2
-            down = np.stack([a[keep] + 2 / 3, b[keep] + 2 / 3], 1) / k           # k(k-1)/2 inverted cells
-            uv = np.concatenate([up, down])                                      # k^2 equal-area cells
+            uv = _cell_centroids(int(min(96, max(8, np.ceil(8.0 * size[e] / r.radius)))))
             pts = P[e, 0] + uv[:, :1] * (P[e, 1] - P[e, 0]) + uv[:, 1:] * (P[e, 2] - P[e, 0])
             d = np.linalg.norm(pts[:, None, :] - centres[None], axis=2).min(axis=1)
             fraction[e] = np.count_nonzero(d <= r.radius) / len(uv)
@@ -227,6 +224,19 @@ def patch_fractions(mesh: Mesh, specs: Sequence[ReinforcementSpec]) -> list[np.n
                                  f"{r.radius:g} m of the set; give a larger radius")
         out.append(fraction)
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _cell_centroids(k: int) -> np.ndarray:
+    """(k^2, 2) barycentric (lambda_1, lambda_2) centroids of the k^2 equal-area cells of the
+    k x k subdivision of a triangle: k(k+1)/2 upright cells, then k(k-1)/2 inverted ones."""
+    a, b = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    up = a + b <= k - 1
+    down = a + b <= k - 2
+    uv = np.concatenate([np.stack([a[up] + 1 / 3, b[up] + 1 / 3], 1),
+                         np.stack([a[down] + 2 / 3, b[down] + 2 / 3], 1)]) / k
+    uv.setflags(write=False)
+    return uv
 
 
 def reinforced(mat: ElementMaterial, factor: np.ndarray) -> ElementMaterial:
@@ -249,10 +259,11 @@ def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Seque
         mat = element_material(material, ref.frames)
     except MaterialError as exc:
         raise StructureError(f"[material] {exc}") from None
-    factor = reinforcement_factors(mesh, reinforcements) if reinforcements else np.ones(mesh.n_elements)
+    shares = patch_fractions(mesh, reinforcements) if reinforcements else None
+    factor = reinforcement_factors(mesh, reinforcements, shares) if reinforcements else np.ones(mesh.n_elements)
     if reinforcements:
         mat = reinforced(mat, factor)
-    B = bending * factor + (patch_bending(mesh, reinforcements) if reinforcements else 0.0)
+    B = bending * factor + (patch_bending(mesh, reinforcements, shares) if reinforcements else 0.0)
     cloth = make_bending(mesh.nodes, mesh.triangles, B) if np.any(B > 0) else None
     cable_groups = []
     for i, c in enumerate(cables):
