@@ -25,9 +25,9 @@ from membrane_core.io.case import load_case
 
 KEYS = {"mainsail": ("flow.awa_deg", 35.0), "triangular-sail": ("flow.alpha_deg", 20.0)}
 VARIANTS = {
-    "old": dict(sequencing=False, frozen_lattice=False, merit="residual"),
-    "natural": dict(sequencing=False, frozen_lattice=False),
-    "frozen": dict(sequencing=False),
+    "old": dict(sequencing="off", frozen_lattice=False, merit="residual"),
+    "natural": dict(sequencing="off", frozen_lattice=False),
+    "frozen": dict(sequencing="off"),
     "sequenced": dict(),
 }
 

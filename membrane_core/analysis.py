@@ -321,16 +321,16 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
     return result if relax is None else with_wake(result, relax, chord, model.lattice)
 
 
-#: a mesh with more elements than this is solved from flat by mesh sequencing
+#: a mesh with more elements than this can be started from the solution on a coarser mesh
 SEQUENCE_MIN_ELEMENTS = 150
-# Newton iterations on the interpolated coarse solution before a fresh start. Measured with
-# 60: the built-in mainsail's frozen-lattice start is no longer cut off at 784-2500 elements
-# (1600: 79 -> 69 iterations, 9.9 -> 7.5 s; 2500: 95 -> 74, 23.2 -> 15.9 s), but at 1600
-# elements the cold solve then lands on a second stable equilibrium, 0.13-0.23 % from the
-# one the FMU's path reaches, and the FMU cross-check (tests/test_fmu.py) fails; kept at 30
-# (docs/convergence.md).
+# Newton iterations on the interpolated coarse solution before the ramp. Measured with 60:
+# the built-in mainsail's frozen-lattice start is no longer cut off at 784-2500 elements,
+# but at 1600 elements the cold solve then lands on a second stable equilibrium, 0.13-0.23 %
+# from the one the FMU's path reaches (docs/convergence.md); kept at 30.
 SEQUENCE_BUDGET = 30
 SEQUENCE_TOLERANCE = 1e-4  # a coarse level need only be closer than its discretisation error
+#: where the coarse-mesh guess goes among the starts from flat (solve_coupled_case)
+SEQUENCING = ("fallback", "first", "off")
 
 
 def coarse_case(case: Case) -> Case | None:
@@ -342,39 +342,61 @@ def coarse_case(case: Case) -> Case | None:
     return replace(case, mesh=replace(spec, divisions=tuple(max(1, -(-int(d) // 2)) for d in spec.divisions)))
 
 
+def coarse_guess(case: Case, model: AeroelasticModel, sequencing: str, options: dict):
+    """Positions (n, 3) m on this case's mesh from its solution on the mesh of half the
+    divisions (solved to SEQUENCE_TOLERANCE without its stability test, the same way
+    recursively), interpolated linearly; (None, 0) when there is no coarser generated mesh
+    or its solve fails. Returns (positions, the coarse levels' iterations)."""
+    small = coarse_case(case)
+    if small is None:
+        return None, 0
+    loose = replace(small, solver=replace(small.solver, tolerance=max(small.solver.tolerance, SEQUENCE_TOLERANCE)))
+    c_out, c_model, _ = solve_coupled_case(loose, sequencing=sequencing, **{**options, "assess_stability": False})
+    if not c_out.converged or c_model.structure.mesh.n_elements >= model.structure.mesh.n_elements:
+        return None, 0
+    ref_c, ref_f = c_model.structure.mesh.nodes, model.structure.mesh.nodes
+    return ref_f + interpolate(ref_c, c_model.structure.mesh.triangles, c_out.structure.positions - ref_c,
+                               ref_f), c_out.iterations
+
+
 def solve_coupled_case(case: Case, x0: np.ndarray | None = None, *, warm_iterations: int | None = None,
-                       sequencing: bool = True, **options) -> tuple[CoupledResult, AeroelasticModel, object]:
+                       sequencing: str = "fallback", **options) -> tuple[CoupledResult, AeroelasticModel, object]:
     """The coupled solve of a case on one BLAS thread -> (result, model, mesh).
 
     Without a start x0 and on a generated mesh of more than SEQUENCE_MIN_ELEMENTS
-    elements, mesh sequencing: the case is solved first on the mesh of half the divisions
-    (recursively), and that solution's displacements, interpolated linearly onto this
-    mesh, are the first guess (SEQUENCE_BUDGET iterations; then the tensioned guess and
-    the ramp as from flat). A coarse level is solved to SEQUENCE_TOLERANCE, without its
-    stability test: it is only a guess. The coarse levels' iterations are counted in the result's
-    `iterations`; the converged answer is this mesh's, the start only changes the path.
+    elements, mesh sequencing: the solution on the mesh of half the divisions (coarse_guess),
+    interpolated onto this mesh, is a first guess (SEQUENCE_BUDGET iterations). sequencing
+    "fallback" (the default) tries it only when the frozen-lattice solve from the
+    tensioned-membrane guess stalls, and computes it only then; "first" tries it before
+    the tensioned guess; "off" never. Measured on the built-in cases (docs/coupled.md):
+    the mainsail's coarse guess (its corner rings held by fewer nodes on the coarser mesh)
+    is a poorer start than the tensioned guess at 1024-2500 elements and was spent in
+    vain; the triangular sail's is the better one at 2601 elements (4.2 against 5.6 s).
+    The coarse levels' iterations are counted in the result's `iterations`; the converged
+    answer is this mesh's, the start only changes the path.
     options: passed to solve_coupled on every level (frozen_lattice, merit)."""
+    if sequencing not in SEQUENCING:
+        raise ValueError(f"sequencing must be one of {SEQUENCING}, not {sequencing!r}")
     model, mesh = build_aeroelastic(case)
-    label, coarse_iterations, guess = "warm start", 0, False
-    if x0 is None and sequencing and mesh.n_elements > SEQUENCE_MIN_ELEMENTS:
-        small = coarse_case(case)
-        if small is not None:
-            loose = replace(small, solver=replace(small.solver, tolerance=max(small.solver.tolerance,
-                                                                              SEQUENCE_TOLERANCE)))
-            c_out, c_model, _ = solve_coupled_case(loose, **{**options, "assess_stability": False})
-            if c_out.converged and c_model.structure.mesh.n_elements < mesh.n_elements:
-                ref_c = c_model.structure.mesh.nodes
-                ref_f = model.structure.mesh.nodes
-                x0 = ref_f + interpolate(ref_c, c_model.structure.mesh.triangles,
-                                         c_out.structure.positions - ref_c, ref_f)
-                label, coarse_iterations, guess = "coarse-mesh guess", c_out.iterations, True
+    coarse_iterations = [0]
+    fallback = None
+    if x0 is None and sequencing != "off" and mesh.n_elements > SEQUENCE_MIN_ELEMENTS and \
+            case.mesh.generator is not None:
+        def guess():
+            x, coarse_iterations[0] = coarse_guess(case, model, sequencing, options)
+            return x
+        if sequencing == "first":
+            x0 = guess()
+            if x0 is not None:
                 warm_iterations = SEQUENCE_BUDGET
+                options = {**options, "start_label": "coarse-mesh guess", "x0_is_guess": True}
+        else:
+            fallback = ("coarse-mesh guess", guess, SEQUENCE_BUDGET)
     with one_blas_thread():
-        out = solve_coupled(model, x0, warm_iterations=warm_iterations, start_label=label, x0_is_guess=guess,
-                            **options)
-    if coarse_iterations:
-        out = replace(out, iterations=out.iterations + coarse_iterations,
-                      log=(f"coarse meshes: {coarse_iterations} iterations",) + out.log)
+        out = solve_coupled(model, x0, warm_iterations=warm_iterations, fallback_guess=fallback, **options)
+    if coarse_iterations[0]:
+        out = replace(out, iterations=out.iterations + coarse_iterations[0],
+                      log=(f"coarse meshes: {coarse_iterations[0]} iterations",) + out.log)
     return out, model, mesh
 
 

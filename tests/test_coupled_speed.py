@@ -47,12 +47,31 @@ def test_frozen_lattice_iterations_give_the_plain_newton_equilibrium():
 
 def test_mesh_sequencing_gives_the_fine_mesh_equilibrium():
     case = load_case("triangular-sail", ["mesh.divisions=[13]", "solver.aero_stiffness=full"])
-    seq, model, mesh = analysis.solve_coupled_case(case)
-    cold, _, _ = analysis.solve_coupled_case(case, sequencing=False)
+    seq, model, mesh = analysis.solve_coupled_case(case, sequencing="first")
+    cold, _, _ = analysis.solve_coupled_case(case, sequencing="off")
     assert mesh.n_elements > analysis.SEQUENCE_MIN_ELEMENTS
     assert seq.converged and cold.converged and seq.log[0].startswith("coarse meshes")
     assert np.abs(seq.structure.positions - cold.structure.positions).max() < 1e-6
     assert np.abs(seq.aero.force - cold.aero.force).max() < 1e-7 * np.linalg.norm(cold.aero.force)
+
+
+def test_coarse_mesh_guess_is_solved_only_when_the_tensioned_guess_stalls(monkeypatch):
+    # the default order from flat: the tensioned-membrane guess first; the coarse-mesh
+    # solution is computed and tried only when that start's frozen-lattice solve stalls,
+    # which a tensioned guess a hundred times too deep forces here
+    case = load_case("triangular-sail", ["mesh.divisions=[13]", "solver.aero_stiffness=full"])
+    calls = []
+    real = analysis.coarse_guess
+    monkeypatch.setattr(analysis, "coarse_guess", lambda *a: calls.append(1) or real(*a))
+    first, _, _ = analysis.solve_coupled_case(case)
+    assert first.converged and not calls and not first.log
+    real_start = coupled.tension_start
+    monkeypatch.setattr(coupled, "tension_start", lambda *a: 100.0 * real_start(*a))
+    fallback, _, _ = analysis.solve_coupled_case(case)
+    assert fallback.converged and calls
+    assert fallback.log[0].startswith("coarse meshes") and "tensioned-membrane guess" in fallback.log[1]
+    assert np.abs(fallback.structure.positions - first.structure.positions).max() < 1e-6
+    assert np.abs(fallback.aero.force - first.aero.force).max() < 1e-7 * np.linalg.norm(first.aero.force)
 
 
 def test_natural_monotonicity_accepts_the_full_newton_step_of_a_stiff_problem():

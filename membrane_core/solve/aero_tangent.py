@@ -261,39 +261,53 @@ class LatticeTangent:
             return y + KD @ scipy.linalg.lu_solve(c_lu, self.B @ y, check_finite=False)
         return solve, int(sign)
 
+    @property
+    def sparse_part(self) -> sp.csr_matrix:
+        """K: newton() scales a pseudo-transient shift by its diagonal. The lattice part
+        changes the mean |diagonal| by at most 3.2e-6 on the mainsail (measured at 1024 and
+        1600 elements), and forming it costs the dense tangent."""
+        return self.K
+
     def factor(self, shift: float):
-        """solve(b) -> (J + shift I)^-1 b; newton._Singular when it is singular (a singular
-        J found only after GMRES failed gives a non-finite step, which newton reports)."""
+        """solve(b) -> (J + shift I)^-1 b by GMRES preconditioned with the sparse LU of
+        K + shift I (a shift: pseudo-transient steps); newton._Singular when J + shift I is
+        singular (one found only after GMRES failed gives a non-finite step, which newton
+        reports). The dense J + shift I and its LU when K + shift I does not factor or GMRES
+        does not converge."""
         from .newton import _factor, _Singular
-        if shift:
-            return _factor(self.toarray(), shift)
+        n = self.shape[0]
+        P = (self.K + shift * sp.identity(n, format="csr")) if shift else self.K
         try:
-            lu = sp.linalg.splu(self.K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
+            lu = sp.linalg.splu(P.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
                                 options={"SymmetricMode": True})
         except RuntimeError:
-            return _factor(self.toarray(), 0.0)
+            return _factor(self.toarray(), shift)
         dense_solve = None
 
         def solve(b: np.ndarray) -> np.ndarray:
             nonlocal dense_solve
             if dense_solve is None:
-                x = self._krylov(lu, b)
+                x = self._krylov(lu, b, shift)
                 if x is not None:
                     return x
                 try:
-                    dense_solve = _factor(self.toarray(), 0.0)
+                    dense_solve = _factor(self.toarray(), shift)
                 except _Singular:
                     dense_solve = lambda b: np.full(len(b), np.nan)  # noqa: E731
             return dense_solve(b)
         return solve
 
-    def _krylov(self, lu, b: np.ndarray) -> np.ndarray | None:
-        """GMRES on J P^-1 y = b, x = P^-1 y (P = K): the residual GMRES minimises is J's own."""
+    def _krylov(self, lu, b: np.ndarray, shift: float = 0.0) -> np.ndarray | None:
+        """GMRES on J_s P^-1 y = b, x = P^-1 y (J_s = J + shift I, P = K + shift I): the
+        residual GMRES minimises is J_s's own."""
         n = self.shape[0]
         bnorm = float(np.linalg.norm(b))
         if bnorm == 0.0:
             return np.zeros(n)
-        op = sp.linalg.LinearOperator((n, n), matvec=lambda y: self.matvec(lu.solve(y)), dtype=float)
+
+        def shifted(v):
+            return self.matvec(v) + shift * v if shift else self.matvec(v)
+        op = sp.linalg.LinearOperator((n, n), matvec=lambda y: shifted(lu.solve(y)), dtype=float)
         count = [0]
 
         def callback(_):
@@ -304,7 +318,7 @@ class LatticeTangent:
         x = lu.solve(y)
         if not np.all(np.isfinite(x)):
             return None
-        if np.linalg.norm(self.matvec(x) - b) > 1e2 * self.KRYLOV_RTOL * bnorm:
+        if np.linalg.norm(shifted(x) - b) > 1e2 * self.KRYLOV_RTOL * bnorm:
             log.debug("Krylov step did not converge in %d iterations; dense tangent", count[0])
             return None
         return x

@@ -317,7 +317,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
                   max_halvings: int = 6, warm_iterations: int | None = None,
                   start_label: str = "warm start", x0_is_guess: bool = False,
                   frozen_lattice: bool = True, merit: str = "correction",
-                  assess_stability: bool = True) -> CoupledResult:
+                  assess_stability: bool = True, fallback_guess: tuple | None = None) -> CoupledResult:
     """Aeroelastic equilibrium. Starts tried in turn: x0 (n, 3) m, a warm start, given
     `warm_iterations` Newton iterations at the full load (default `solver.max_iterations`);
     then a tensioned-membrane guess at the full load; then a load ramp of `load_steps`
@@ -330,8 +330,12 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     `full` tangent (there it needs one lattice solve more than the outer iterations but
     half the Newton steps, measured) and runs the ramp. merit: Newton's line
     search test, "correction" (natural monotonicity) or "residual" (Armijo; newton.py).
-    assess_stability False skips the stability test of the converged state (stable None). Never raises for non-convergence: the result's status and
-    reason say what happened."""
+    assess_stability False skips the stability test of the converged state (stable None).
+    fallback_guess: (label, guess, budget), tried after the tensioned guess and before the
+    ramp: guess() -> positions (n, 3) m or None, called only when it is needed (a coarse-mesh
+    solution costs its own solve); with it, a stalled frozen-lattice solve from the tensioned
+    guess moves on to this guess instead of handing over to plain Newton. Never raises for
+    non-convergence: the result's status and reason say what happened."""
     st = model.structure
     rmap = st.restraints
     x_ref = st.mesh.nodes
@@ -340,29 +344,37 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     # solution; a sweep limits its budget, since a neighbour in another regime - a luffing
     # sail next to a drawing one - can cost more than a fresh start), then a tensioned-
     # membrane guess; the ramp from flat with pseudo-transient regularisation is the last resort
-    starts: list[tuple[str, object, int, bool]] = []   # label, q, iteration budget, frozen lattice
+    # label, q (or a thunk giving it), iteration budget, frozen lattice, plain Newton after a stall
+    starts: list[tuple[str, object, int, bool, bool]] = []
+
+    def reduced(x):
+        return rmap.T.T @ (np.asarray(x, float) - x_ref - rmap.prescribed).ravel()
     if x0 is not None:
-        q_x0 = rmap.T.T @ (np.asarray(x0, float) - x_ref - rmap.prescribed).ravel()
-        starts.append((start_label, q_x0, min(st.max_iterations, warm_iterations or st.max_iterations),
-                       frozen_lattice and (x0_is_guess or model.aero_stiffness != "full")))
-    starts.append(("tensioned-membrane guess", None, st.max_iterations, frozen_lattice))
+        starts.append((start_label, reduced(x0), min(st.max_iterations, warm_iterations or st.max_iterations),
+                       frozen_lattice and (x0_is_guess or model.aero_stiffness != "full"), True))
+    starts.append(("tensioned-membrane guess", lambda: tension_start(model, 1.0, cache), st.max_iterations,
+                   frozen_lattice, fallback_guess is None))
+    if fallback_guess is not None:
+        f_label, f_guess, f_budget = fallback_guess
+        starts.append((f_label, lambda: None if (x := f_guess()) is None else reduced(x),
+                       min(st.max_iterations, f_budget), frozen_lattice, True))
 
     def next_start():
         while starts:
-            label, q_start, budget, lagged = starts.pop(0)
-            if q_start is None:
-                q_start = tension_start(model, 1.0, cache)
-                if not np.any(q_start):
+            label, q_start, budget, lagged, takeover = starts.pop(0)
+            if callable(q_start):
+                q_start = q_start()
+                if q_start is None or not np.any(q_start):
                     continue
-            return label, q_start, budget, lagged
+            return label, q_start, budget, lagged, takeover
         return None
 
     steps = load_steps or max(1, st.load_steps)
     warm, lam, dlam, q, budget, label = False, 0.0, 1.0 / steps, np.zeros(rmap.n_dof), st.max_iterations, ""
-    lagged = False
+    lagged = takeover = False
     start = next_start()
     if start is not None:
-        label, q, budget, lagged = start
+        label, q, budget, lagged, takeover = start
         warm, lam, dlam = True, 1.0, 1.0
     namer = mode_namer(st)
     history: list[float] = []
@@ -385,13 +397,14 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
         res = None
         if warm and done_steps == 0 and st.line_search and lagged:
             # a start at the full load: outer iterations with the lattice frozen in between
-            # (lagged.py); plain Newton takes over from the best iterate when they stall
+            # (lagged.py); plain Newton takes over from the best iterate when they stall,
+            # unless a fallback guess follows (a stall says this start is a poor one)
             res, _ = solve_lagged(coupled_residual(model, target, cache), *frozen_lattice_parts(model, target, cache),
                                   q, tol=st.tolerance, max_outer=LAGGED_OUTER, max_steps=max_iter,
                                   mode_namer=namer, regularization=DEFAULT_REGULARIZATION)
             iterations += res.iterations
             history.extend(res.residual_history if not history else res.residual_history[1:])
-            if not res.converged and max_iter > res.iterations:
+            if not res.converged and takeover and max_iter > res.iterations:
                 notes.append(f"{label}: {res.reason}; plain Newton from the best iterate")
                 q = res.q
                 max_iter -= res.iterations
@@ -423,7 +436,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
             # this start failed: the next one, else a ramp from the unloaded shape
             start = next_start()
             if start is not None:
-                label, q, budget, lagged = start
+                label, q, budget, lagged, takeover = start
             else:
                 warm, lam, dlam = False, 0.0, 1.0 / max(2, st.load_steps)
                 q = np.zeros(rmap.n_dof)

@@ -167,7 +167,9 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             K = K()
         shift = 0.0
         if c > 0:
-            diag = np.abs(K.diagonal()) if sp.issparse(K) or hasattr(K, "factor") else np.abs(np.diag(K))
+            # a tangent kept in parts (coupled.LatticeTangent) gives its sparse part's diagonal
+            part = getattr(K, "sparse_part", K)
+            diag = np.abs(part.diagonal()) if sp.issparse(part) else np.abs(np.diag(part))
             shift = c * float(diag.mean())
         try:
             # a tangent kept in parts (coupled.LatticeTangent) factors itself
