@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from finite_differences import fd_jacobian
 from membrane_core import load_case
 from membrane_core.analysis import solve
 from membrane_core.io.case import CaseError, CaseText, build_mesh
-from membrane_core.structure.model import build_structure, full_residual
+from membrane_core.structure.beams import beam_terms
+from membrane_core.structure.cables import cable_response, sliding_bars, sliding_blocks
+from membrane_core.structure.membrane import SparsePattern, element_dofs
+from membrane_core.structure.model import build_structure, full_residual, internal_forces
 
 HEIGHTS = (4.4, 7.0, 9.6)      # mainsail.toml: the battens' heights, m
 
@@ -45,6 +49,34 @@ def test_structural_tangent_with_battens_matches_finite_differences():
     _, K, _ = full_residual(model, x, p)
     J = fd_jacobian(lambda y: full_residual(model, y, p, tangent=False)[0], x, 1e-7)
     assert np.abs(K.toarray() - J).max() < 1e-6 * np.abs(J).max()
+
+
+def test_structural_tangent_in_one_pass_is_the_sum_of_its_parts():
+    """The tangent is assembled in one bincount over the model's tangent_pattern; the
+    built-in mainsail has every part (membrane, its sliding leech line, battens, cloth
+    bending). Each part assembled on its own (the cables' block pattern, the sliding
+    cable's block scattered by COO, the battens' blocks, the bending's matrix) and added
+    gives the same matrix to rounding, with and without a subtracted load stiffness."""
+    case = load_case("mainsail", ["mesh.divisions=[10]"])
+    model = build_structure(case, build_mesh(case))
+    assert model.beams.n_elements and model.cables.sliding.any() and model.bending is not None
+    x = model.mesh.nodes + 0.02 * np.random.default_rng(6).standard_normal(model.mesh.nodes.shape)
+    internal = internal_forces(model, x)
+    Kp = np.random.default_rng(7).standard_normal(internal.membrane.stiffness.shape)
+    n3 = x.size
+    _, Kc, _, _ = cable_response(model.cables, x)
+    sliding = sp.csr_matrix((n3, n3))
+    for bars, k in zip(sliding_bars(model.cables), sliding_blocks(model.cables, x)):
+        d = element_dofs(model.cables.edges[bars]).ravel()
+        sliding = sliding + sp.csr_matrix((k.ravel(), (np.repeat(d, len(d)), np.tile(d, len(d)))), shape=(n3, n3))
+    _, blocks = beam_terms(model.beams, x)
+    battens = SparsePattern.from_blocks([element_dofs(model.beams.triples), element_dofs(model.beams.bars)],
+                                        n3).assemble(list(blocks))
+    for minus in (None, Kp):
+        Km = internal.membrane.stiffness - (0.0 if minus is None else minus)
+        parts = model.pattern.assemble([Km, Kc]) + sliding + battens + model.bending.K
+        K = internal.tangent(membrane_minus=minus)
+        assert abs(K - parts).max() <= 1e-14 * abs(parts).max()
 
 
 def test_battens_support_the_leech():

@@ -13,6 +13,14 @@ from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
 
 from finite_differences import fd_jacobian
 from membrane_core.structure.beams import bending_moments, beam_terms, make_beams
+from membrane_core.structure.membrane import SparsePattern, element_dofs
+
+
+def batten_tangent(beams, x):
+    """beam_terms' force (3n,) and its element blocks assembled into the (3n, 3n) CSR tangent."""
+    f, blocks = beam_terms(beams, x)
+    pattern = SparsePattern.from_blocks([element_dofs(beams.triples), element_dofs(beams.bars)], x.size)
+    return f, pattern.assemble(list(blocks))
 
 
 def wavy_line(n=7, seed=0):
@@ -29,7 +37,7 @@ def test_tangent_matches_finite_differences(prebent):
     beams = make_beams(x_ref, [("b", np.arange(7), 3.0, 50.0)])
     rng = np.random.default_rng(1)
     x = x_ref + 0.08 * rng.standard_normal(x_ref.shape)
-    f, K = beam_terms(beams, x)
+    f, K = batten_tangent(beams, x)
     J = fd_jacobian(lambda y: beam_terms(beams, y, tangent=False)[0], x, 1e-6)
     assert np.abs(K.toarray() - J).max() < 1e-6 * np.abs(J).max()
     assert np.abs(K.toarray() - K.toarray().T).max() < 1e-10 * np.abs(J).max()     # a potential: symmetric
@@ -83,7 +91,7 @@ def cantilever(alpha: float, n: int = 80, steps: int = 10):
         load = np.zeros(3 * (n + 2))
         load[-1] = -lam * alpha
         for _ in range(50):
-            f, K = beam_terms(beams, x)
+            f, K = batten_tangent(beams, x)
             r = (f - load)[free]
             du = spla.spsolve(K.tocsr()[free][:, free].tocsc(), -r)
             x.ravel()[free] += du

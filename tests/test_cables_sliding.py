@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from membrane_core.structure.cables import cable_response, make_cables, sliding_coupling
+from membrane_core.structure.cables import cable_response, make_cables, sliding_bars, sliding_blocks
 from membrane_core.structure.membrane import assemble_vector, element_dofs
 
 from finite_differences import fd_jacobian
@@ -18,7 +18,10 @@ def _forces_and_tangent(cables, x):
     Kd = np.zeros((n3, n3))
     for d, k in zip(dofs, K):
         Kd[np.ix_(d, d)] += k
-    return F, Kd + sliding_coupling(cables, x).toarray(), T
+    for bars, k in zip(sliding_bars(cables), sliding_blocks(cables, x)):
+        d = dofs[bars].ravel()                  # a node shared by two bars appears twice: add.at
+        np.add.at(Kd, np.ix_(d, d), k)
+    return F, Kd, T
 
 
 def _chain(sliding: bool):

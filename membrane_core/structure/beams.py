@@ -30,8 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .membrane import element_dofs
+
 #: s below this is "straight" for a pre-bent triple (the unsigned angle's limit)
 _STRAIGHT = 1e-12
+
+#: (6, 9) the edge vectors (e1, e2) = (x_b - x_a, x_c - x_b) of a triple from its nodes (a, b, c)
+_EDGES = np.kron(np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]]), np.eye(3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,9 +128,7 @@ def bending_response(beams: Beams, x: np.ndarray, tangent: bool = True):
     He = np.block([[H11, H12], [np.transpose(H12, (0, 2, 1)), H22]])           # (b, 6, 6)
     d2E = np.where(bent, beams.k * sin0 / s_safe**3, 0.0)
     Ke = dE[:, None, None] * He + d2E[:, None, None] * out(ge, ge)
-    B = np.zeros((6, 9))
-    B[:3, :3], B[:3, 3:6], B[3:, 3:6], B[3:, 6:] = -eye, eye, -eye, eye
-    return f, np.einsum("ia,bij,jc->bac", B, Ke, B), phi
+    return f, _EDGES.T @ Ke @ _EDGES, phi
 
 
 def bar_response(beams: Beams, x: np.ndarray, tangent: bool = True):
@@ -142,27 +145,18 @@ def bar_response(beams: Beams, x: np.ndarray, tangent: bool = True):
     return f, np.block([[k, -k], [-k, k]]), N
 
 
-def _scatter(conn: np.ndarray, blocks: np.ndarray, n3: int) -> sp.csr_matrix:
-    dofs = (3 * conn[:, :, None] + np.arange(3)).reshape(len(conn), -1)
-    rows = np.broadcast_to(dofs[:, :, None], blocks.shape).ravel()
-    cols = np.broadcast_to(dofs[:, None, :], blocks.shape).ravel()
-    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(n3, n3))
-
-
-def beam_terms(beams: Beams, x: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, sp.csr_matrix | None]:
-    """The battens' internal force (3n,) N and tangent (3n, 3n) N/m (None without tangent)
-    at positions x (n, 3) m: zero and an empty matrix without battens."""
+def beam_terms(beams: Beams, x: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, tuple | None]:
+    """The battens' internal force (3n,) N and element stiffness blocks at positions x
+    (n, 3) m: (bending (b, 9, 9) on beams.triples, bars (s, 6, 6) on beams.bars) N/m, or
+    None without tangent; zero force and empty blocks without battens."""
     n3 = 3 * len(x)
     if beams.n_elements == 0 and len(beams.bars) == 0:
-        return np.zeros(n3), (sp.csr_matrix((n3, n3)) if tangent else None)
+        return np.zeros(n3), ((np.zeros((0, 9, 9)), np.zeros((0, 6, 6))) if tangent else None)
     fb, Kb, _ = bending_response(beams, x, tangent)
     fa, Ka, _ = bar_response(beams, x, tangent)
-    f = np.zeros((len(x), 3))
-    np.add.at(f, beams.triples.ravel(), fb.reshape(-1, 3))
-    np.add.at(f, beams.bars.ravel(), fa.reshape(-1, 3))
-    if not tangent:
-        return f.ravel(), None
-    return f.ravel(), _scatter(beams.triples, Kb, n3) + _scatter(beams.bars, Ka, n3)
+    dofs = np.concatenate([element_dofs(beams.triples).ravel(), element_dofs(beams.bars).ravel()])
+    f = np.bincount(dofs, weights=np.concatenate([fb.ravel(), fa.ravel()]), minlength=n3)
+    return f, ((Kb, Ka) if tangent else None)
 
 
 def bending_moments(beams: Beams, x: np.ndarray) -> dict[str, float]:

@@ -11,14 +11,14 @@ A sliding cable (a leech line running free in its tabling, tied at its ends) car
 tension along its whole length: with L and L0 the sums of its bars' current and rest
 lengths, T_trial = P + EA (L - L0) / L0 on every bar. Its material stiffness couples all
 its bars, (dT/dL) g g^T with g = dL/dx (g has -t on a bar's first node and +t on its
-second); the bar blocks hold the bar-by-bar part of it and `sliding_coupling` the rest.
+second); the bar blocks hold the bar-by-bar part of it and `sliding_blocks` the rest, one
+block per sliding cable over the dofs of all its bars.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .materials import RESIDUAL_STIFFNESS
 
@@ -94,29 +94,32 @@ def cable_response(cables: Cables, x: np.ndarray, tangent: bool = True):
     return forces, K, T, taut
 
 
-def sliding_coupling(cables: Cables, x: np.ndarray) -> sp.csr_matrix:
-    """(3n, 3n) N/m: the part of the sliding cables' material stiffness (dT/dL) g g^T that
-    couples different bars (the bar blocks of cable_response hold the rest)."""
-    n3 = 3 * len(x)
+def sliding_bars(cables: Cables) -> list[np.ndarray]:
+    """The bars (b,) of each sliding cable, in the order of sliding_blocks."""
+    return [np.flatnonzero(cables.cable == c) for c in np.flatnonzero(cables.sliding)]
+
+
+def sliding_blocks(cables: Cables, x: np.ndarray) -> list[np.ndarray]:
+    """The part of the sliding cables' material stiffness (dT/dL) g g^T that couples
+    different bars (the bar blocks of cable_response hold the rest): per sliding cable of
+    b bars (sliding_bars) a (6 b, 6 b) block, N/m, on the dofs of its bars taken bar by bar
+    as in element_dofs (a node shared by two bars appears twice; its entries add)."""
     if not cables.sliding.any():
-        return sp.csr_matrix((n3, n3))
+        return []
     d = x[cables.edges[:, 1]] - x[cables.edges[:, 0]]
     L = np.linalg.norm(d, axis=1)
     t = d / L[:, None]
     Ls, L0 = _strain_measure(cables, L)
     taut = cables.prestress + cables.EA * (Ls - L0) / L0 > 0.0
     stiff = np.where(taut, 1.0, RESIDUAL_STIFFNESS) * cables.EA / L0         # dT/dL per bar
-    rows, cols, vals = [], [], []
-    for c in np.flatnonzero(cables.sliding):
-        bars = np.flatnonzero(cables.cable == c)
-        dofs = (3 * cables.edges[bars][:, :, None] + np.arange(3)).reshape(len(bars), 6)   # (b, 6)
-        G = np.concatenate([-t[bars], t[bars]], axis=1)                                  # (b, 6)
-        full = stiff[bars[0]] * np.einsum("ik,jl->ijkl", G, G)                            # (b, b, 6, 6)
-        full[np.arange(len(bars)), np.arange(len(bars))] = 0.0                            # in the bar blocks
-        rows.append(np.broadcast_to(dofs[:, None, :, None], full.shape).ravel())
-        cols.append(np.broadcast_to(dofs[None, :, None, :], full.shape).ravel())
-        vals.append(full.ravel())
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n3, n3))
+    out = []
+    for bars in sliding_bars(cables):
+        b = len(bars)
+        g = np.concatenate([-t[bars], t[bars]], axis=1).ravel()                 # (6 b,) dL/dx bar by bar
+        full = stiff[bars[0]] * np.multiply.outer(g, g)
+        full.reshape(b, 6, b, 6)[np.arange(b), :, np.arange(b), :] = 0.0        # in the bar blocks
+        out.append(full)
+    return out
 
 
 def cable_tensions(cables: Cables, tension: np.ndarray) -> dict[str, float]:

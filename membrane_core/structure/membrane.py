@@ -7,8 +7,9 @@ Per element (reference local frame with orthonormal in-plane axes a1, a2):
   S = S(E)                                  2nd-PK stress resultant (materials.py), N/m
   f_i = A0 F S G_i                          internal nodal force (virtual work, paper Eq. 4)
   K_ij = A0 [ (G_i . S G_j) I3  +  B_i^T D B_j ]   geometric + material tangent
-with B_i (3 Voigt x 3 xyz) = dE/dx_i:  [F_:1 G_i1, F_:2 G_i2, F_:1 G_i2 + F_:2 G_i1].
-Everything is batched over elements with einsum; no Python loop over elements.
+with B_i (3 Voigt x 3 xyz) = dE/dx_i:  [F_:1 G_i1, F_:2 G_i2, F_:1 G_i2 + F_:2 G_i1],
+so that also f_i = A0 B_i^T S. Everything is batched over elements with stacked matrix
+products; no Python loop over elements.
 """
 from __future__ import annotations
 
@@ -53,13 +54,32 @@ def reference_geometry(nodes: np.ndarray, triangles: np.ndarray) -> ReferenceGeo
 
 def deformation_gradient(ref: ReferenceGeometry, x: np.ndarray) -> np.ndarray:
     """x (n, 3) current positions, m -> F (m, 3, 2)."""
-    return np.einsum("mia,mik->mka", ref.grad, x[ref.triangles])
+    # summed node by node, in this order: at the reference shape F^T F - I is round-off
+    # whose sign picks each element's wrinkling state (materials.py), so the order of the
+    # sums decides the states a solve from the unstrained sheet starts in (matmul's differs)
+    p, G = x[ref.triangles], ref.grad
+    return (p[:, 0, :, None] * G[:, 0, None, :] + p[:, 1, :, None] * G[:, 1, None, :]
+            + p[:, 2, :, None] * G[:, 2, None, :])
 
 
 def green_strain(F: np.ndarray) -> np.ndarray:
     """F (m, 3, 2) -> Green-Lagrange strain, Voigt (m, 3) [E11, E22, 2 E12]."""
-    g = np.einsum("mka,mkb->mab", F, F)
-    return np.stack([0.5 * (g[:, 0, 0] - 1.0), 0.5 * (g[:, 1, 1] - 1.0), g[:, 0, 1]], axis=1)
+    f1, f2 = F[:, :, 0], F[:, :, 1]          # summed in xyz order (see deformation_gradient)
+    E = np.empty((len(F), 3))
+    E[:, 0] = 0.5 * ((f1[:, 0] * f1[:, 0] + f1[:, 1] * f1[:, 1] + f1[:, 2] * f1[:, 2]) - 1.0)
+    E[:, 1] = 0.5 * ((f2[:, 0] * f2[:, 0] + f2[:, 1] * f2[:, 1] + f2[:, 2] * f2[:, 2]) - 1.0)
+    E[:, 2] = f1[:, 0] * f2[:, 0] + f1[:, 1] * f2[:, 1] + f1[:, 2] * f2[:, 2]
+    return E
+
+
+def strain_displacement(grad: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """B = dE/dx: grad (m, 3, 2) 1/m, F (m, 3, 2) -> (m, 3, 9) 1/m, row v the Voigt strain
+    component [E11, E22, 2 E12], column 3 i + k coordinate k of node i."""
+    B = np.empty((len(F), 3, 3, 3))                              # (element, voigt, node i, xyz k)
+    B[:, 0] = grad[:, :, 0, None] * F[:, None, :, 0]
+    B[:, 1] = grad[:, :, 1, None] * F[:, None, :, 1]
+    B[:, 2] = grad[:, :, 1, None] * F[:, None, :, 0] + grad[:, :, 0, None] * F[:, None, :, 1]
+    return B.reshape(len(F), 3, 9)
 
 
 def element_dofs(elements: np.ndarray) -> np.ndarray:
@@ -87,21 +107,19 @@ def membrane_response(ref: ReferenceGeometry, mat: ElementMaterial, x: np.ndarra
     F = deformation_gradient(ref, x)
     E = green_strain(F)
     S, D, state = stress_and_tangent(mat, E)
-    St = np.stack([np.stack([S[:, 0], S[:, 2]], -1), np.stack([S[:, 2], S[:, 1]], -1)], -2)
     A0 = ref.area
-    G = ref.grad
-    forces = A0[:, None, None] * np.einsum("mka,mab,mib->mik", F, St, G)
+    m = len(A0)
+    B = strain_displacement(ref.grad, F)
+    forces = A0[:, None, None] * (S[:, None, :] @ B).reshape(m, 3, 3)   # A0 B^T S
     K = None
     if tangent:
-        m = len(A0)
-        B = np.empty((m, 3, 3, 3))  # (element, node i, xyz k, voigt)
-        B[..., 0] = G[:, :, None, 0] * F[:, None, :, 0]
-        B[..., 1] = G[:, :, None, 1] * F[:, None, :, 1]
-        B[..., 2] = G[:, :, None, 1] * F[:, None, :, 0] + G[:, :, None, 0] * F[:, None, :, 1]
-        Kmat = np.einsum("mikv,mvw,mjlw->mikjl", B, D, B)
-        Kgeo = np.einsum("mia,mab,mjb->mij", G, St, G)
-        Kmat += Kgeo[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]
-        K = (A0[:, None, None] * Kmat.reshape(m, 9, 9))
+        G = ref.grad
+        K = np.swapaxes(B, 1, 2) @ (D @ B)                       # material part B^T D B
+        Kgeo = G @ S[:, [[0, 2], [2, 1]]] @ np.swapaxes(G, 1, 2)   # (m, 3, 3) G_i . S G_j
+        blocks = K.reshape(m, 3, 3, 3, 3)                        # (element, node i, xyz, node j, xyz)
+        for k in range(3):                                       # geometric part on the xyz diagonal
+            blocks[:, :, k, :, k] += Kgeo
+        K *= A0[:, None, None]
     return MembraneResponse(forces=forces, stiffness=K, stress=S, strain=E, state=state, F=F)
 
 
@@ -141,28 +159,41 @@ class SparsePattern:
     """CSR pattern of element blocks, built once; assemble() only refills the data.
 
     n: matrix size. index: (sum of block entries,) position of every COO entry in the
-    CSR data array. indices, indptr: CSR structure.
+    CSR data array. indices, indptr: CSR structure. constant: (nnz,) data of a fixed
+    matrix added to every assembled one (from_blocks' `constant`), or None.
     """
 
     n: int
     index: np.ndarray
     indices: np.ndarray
     indptr: np.ndarray
+    constant: np.ndarray | None = None
 
     @classmethod
-    def from_blocks(cls, dofs: list[np.ndarray], n: int) -> "SparsePattern":
-        """dofs: list of (m_g, k_g) dof index arrays, one per element group."""
+    def from_blocks(cls, dofs: list[np.ndarray], n: int, constant: sp.spmatrix | None = None) -> "SparsePattern":
+        """dofs: list of (m_g, k_g) dof index arrays, one per element group; constant: an
+        (n, n) sparse matrix to add to every assembled matrix (its entries join the pattern)."""
         keys = [((d[:, :, None].astype(np.int64) * n) + d[:, None, :]).ravel() for d in dofs]
+        if constant is not None:
+            constant = constant.tocoo()
+            keys.append(constant.row.astype(np.int64) * n + constant.col)
         keys = np.concatenate(keys) if keys else np.zeros(0, np.int64)
         uniq, inverse = np.unique(keys, return_inverse=True)
         rows, cols = uniq // n, uniq % n
         indptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int64)
-        return cls(n=n, index=inverse.ravel(), indices=cols.astype(np.int64), indptr=indptr)
+        index = inverse.ravel()
+        fixed = None
+        if constant is not None:
+            index, tail = index[:len(index) - constant.nnz], index[len(index) - constant.nnz:]
+            fixed = np.bincount(tail, weights=constant.data, minlength=len(uniq))
+        return cls(n=n, index=index, indices=cols.astype(np.int64), indptr=indptr, constant=fixed)
 
     def assemble(self, blocks: list[np.ndarray]) -> sp.csr_matrix:
         """blocks: list of (m_g, k_g, k_g) element matrices in the order of from_blocks."""
         vals = np.concatenate([b.ravel() for b in blocks]) if blocks else np.zeros(0)
         data = np.bincount(self.index, weights=vals, minlength=len(self.indices))
+        if self.constant is not None:
+            data += self.constant
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .beams import Beams, beam_terms, bending_moments, make_beams, no_beams, node_line
 from .bending import Bending, bending_forces, make_bending
-from .cables import Cables, cable_response, cable_tensions, make_cables, sliding_coupling
+from .cables import Cables, cable_response, cable_tensions, make_cables, sliding_bars, sliding_blocks
 from ..io.case import Case, CableSpec, MaterialSpec, ReinforcementSpec, RestraintSpec, SolverSpec
 from .loads import pressure_forces
 from .materials import (SLACK, WRINKLED, ElementMaterial, Isotropic, MaterialError, Orthotropic,
@@ -48,7 +48,8 @@ class StructuralModel:
     mesh: reference geometry x_ref = mesh.nodes (n, 3) m. reference: per-element CST data.
     material: per-element C (m, 3, 3) N/m etc. cables, restraints: see their modules.
     pressure: (m,) Pa, follower, along the element normal. pattern: CSR pattern over the
-    3n nodal dofs (membrane/pressure blocks, then cable blocks).
+    3n nodal dofs (membrane/pressure blocks, then cable blocks) for element-block loads;
+    the whole tangent is assembled on tangent_pattern.
     """
 
     mesh: Mesh
@@ -69,6 +70,20 @@ class StructuralModel:
     @property
     def n_dof(self) -> int:
         return self.restraints.n_dof
+
+    @functools.cached_property
+    def tangent_pattern(self) -> SparsePattern:
+        """CSR pattern of the whole structural tangent (InternalForces.tangent), its blocks
+        in this order: membrane elements, cable bars, one block per sliding cable over its
+        bars (cables.sliding_blocks), batten triples and batten bars; the cloth bending's
+        constant stiffness is its fixed part. Built on first use, so a model made with
+        dataclasses.replace (battens added, cables swapped) gets its own."""
+        cab = self.cables
+        dofs = [element_dofs(self.mesh.triangles), element_dofs(cab.edges),
+                *[element_dofs(cab.edges[bars]).reshape(1, -1) for bars in sliding_bars(cab)],
+                element_dofs(self.beams.triples), element_dofs(self.beams.bars)]
+        return SparsePattern.from_blocks(dofs, 3 * self.mesh.n_nodes,
+                                         constant=None if self.bending is None else self.bending.K)
 
 
 @dataclass(frozen=True, eq=False)
@@ -442,8 +457,8 @@ class InternalForces:
         blocks before they are assembled (the pressure's load stiffness)."""
         model, x, Kc, Kb = self._parts
         Km = self.membrane.stiffness if membrane_minus is None else self.membrane.stiffness - membrane_minus
-        K = model.pattern.assemble([Km, Kc]) + sliding_coupling(model.cables, x) + Kb
-        return K + model.bending.K if model.bending is not None else K
+        sliding = [k[None] for k in sliding_blocks(model.cables, x)]
+        return model.tangent_pattern.assemble([Km, Kc, *sliding, *Kb])
 
 
 def internal_forces(model: StructuralModel, x: np.ndarray, tangent: bool = True) -> InternalForces:
