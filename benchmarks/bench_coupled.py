@@ -9,7 +9,7 @@ Each measurement runs in a fresh Python process (peak RSS is that process's). Wi
 --compare TREE the same measurements run with the package from another source tree (e.g.
 a checkout of the previous version) in the same run, and the ratios are printed.
 
-    python benchmarks/bench_coupled.py [--quick] [--compare /path/to/other/tree]
+    python benchmarks/bench_coupled.py [--quick] [--compare /path/to/other/tree] [--also KEY=VALUE]
 """
 from __future__ import annotations
 
@@ -35,8 +35,9 @@ def peak_rss_mb() -> float:
     return float("nan")
 
 
-def worker(name: str, divisions: int) -> dict:
-    """One mesh in this process: from flat, warm +1 and -1 deg, two cosim steps, LU floor."""
+def worker(name: str, divisions: int, extra: list[str]) -> dict:
+    """One mesh in this process: from flat, warm +1 and -1 deg, two cosim steps, LU floor;
+    extra: case overrides (KEY=VALUE) applied to every solve."""
     import scipy.linalg
 
     from membrane_core import analysis, cosim
@@ -44,7 +45,7 @@ def worker(name: str, divisions: int) -> dict:
     from membrane_core.solve.coupled import solve_coupled
 
     key, base = CASES[name]
-    opts = [f"mesh.divisions=[{divisions}]"]
+    opts = [f"mesh.divisions=[{divisions}]", *extra]
     blas = getattr(analysis, "one_blas_thread", None)   # absent in older trees: their default threads
 
     whole = getattr(analysis, "solve_coupled_case", None)   # with mesh sequencing; absent in older trees
@@ -105,9 +106,9 @@ def worker(name: str, divisions: int) -> dict:
             "force": [float(v) for v in flat.aero.force], **step}
 
 
-def run(tree: Path, name: str, divisions: int) -> dict:
+def run(tree: Path, name: str, divisions: int, extra: list[str] = ()) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, str(divisions)]
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, str(divisions), *extra]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=str(tree))
     if out.returncode != 0:
         raise RuntimeError(f"{name} {divisions} with {tree} failed:\n{out.stderr[-3000:]}")
@@ -119,10 +120,13 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="no 4000-element mesh")
     ap.add_argument("--compare", type=Path, help="another source tree measured side by side (the old version)")
     ap.add_argument("--compare-max", type=int, default=32, help="largest divisions run with --compare")
-    ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
+    ap.add_argument("--also", action="append", default=[], metavar="KEY=VALUE",
+                    help="a second row per mesh with this case override, in the same run "
+                         "(e.g. solver.stability=false); repeatable, all applied to that row")
+    ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        print(json.dumps(worker(args.worker[0], int(args.worker[1]))))
+        print(json.dumps(worker(args.worker[0], int(args.worker[1]), args.worker[2:])))
         return
     plan = [("mainsail", 16), ("mainsail", 20), ("mainsail", 32), ("triangular-sail", 32)]
     if not args.quick:
@@ -132,11 +136,14 @@ def main() -> None:
           f"{'it/lat':>7} {'-1 deg':>7} {'it/lat':>7} | {'cosim step median':>17} | {'peak MB':>7} | {'LU(dofs)':>8}")
     print("  (it/lat: Newton iterations / lattice solves of the fine mesh; from flat the iterations include the "
           "coarse meshes' of mesh sequencing)")
+    if args.also:
+        print(f"  (tree 'also': this tree with {' '.join(args.also)})")
     rows = {}
     for name, n in plan:
-        trees = [("new", ROOT)] + ([("old", args.compare)] if args.compare and n <= args.compare_max else [])
-        for label, tree in trees:
-            r = run(tree, name, n)
+        trees = [("new", ROOT, [])] + ([("old", args.compare, [])] if args.compare and n <= args.compare_max else [])
+        trees += [("also", ROOT, args.also)] if args.also else []
+        for label, tree, extra in trees:
+            r = run(tree, name, n, extra)
             rows[(name, n, label)] = r
             steps = r.get("cosim_steps")
             med = f"{np.median(steps):>16.3f}s" if steps else f"{'-':>17}"

@@ -71,7 +71,7 @@ def kernel_cache_dir(env: dict | None = None) -> Path:
     env = os.environ if env is None else env
     if env.get("NUMBA_CACHE_DIR"):
         return Path(env["NUMBA_CACHE_DIR"])
-    digest = hashlib.sha256((ROOT / "membrane_core" / "kernels.py").read_bytes()).hexdigest()[:20]
+    digest = hashlib.sha256((ROOT / "membrane_core" / "aero" / "kernels.py").read_bytes()).hexdigest()[:20]
     root = Path(env.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "membrane-wing" / "numba"
     return root / digest
 

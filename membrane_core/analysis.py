@@ -285,7 +285,8 @@ def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[Aer
     _, chord = reference_values(case, mesh)
     model = AeroelasticModel(structure=structure, lattice=lattice, onset=onset, rho=case.flow.rho,
                              aero_stiffness=case.solver.aero_stiffness,
-                             geometry_tolerance=1e-3 * case.solver.tolerance * chord)
+                             geometry_tolerance=1e-3 * case.solver.tolerance * chord,
+                             assess_stability=case.solver.stability)
     return model, mesh
 
 

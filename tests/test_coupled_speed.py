@@ -111,3 +111,17 @@ def test_woodbury_stability_solve_is_the_dense_tangent(monkeypatch):
     fast, ref = _assess(J), _assess(dense)
     assert fast.smallest_real == pytest.approx(ref.smallest_real, rel=1e-8)
     assert fast.determinant_sign == ref.determinant_sign and fast.stable == ref.stable
+
+
+def test_stability_test_can_be_left_out_and_changes_nothing_else():
+    # [solver] stability = false: the same equilibrium, no stability outputs, no LU of the
+    # converged state's influence matrix for the test (one factorisation fewer)
+    opts = ["mesh.divisions=[8]"]
+    with_test = analysis.solve(load_case("mainsail", opts))
+    without = analysis.solve(load_case("mainsail", opts + ["solver.stability=false"]))
+    assert with_test.stable is not None and with_test.smallest_eigenvalue is not None
+    assert without.stable is None and without.smallest_eigenvalue is None
+    assert without.status == "converged" and without.iterations == with_test.iterations
+    np.testing.assert_allclose(without.force, with_test.force, rtol=1e-12)
+    with pytest.raises(Exception, match="stability"):
+        load_case("mainsail", opts + ["solver.stability=3"])

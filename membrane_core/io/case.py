@@ -44,7 +44,7 @@ _TABLES: dict[str, dict[str, str]] = {
                  "wrinkling": "bool", "prestress": "nonneg", "orthotropic": "table", "bending": "nonneg"},
     "load": {"pressure": "num"},
     "solver": {"tolerance": "pos", "max_iterations": "posint", "aero_stiffness": "str",
-               "load_steps": "posint", "line_search": "bool", "memory_limit_gb": "pos"},
+               "load_steps": "posint", "line_search": "bool", "memory_limit_gb": "pos", "stability": "bool"},
 }
 _ARRAYS: dict[str, dict[str, str]] = {
     "restraint": {"set": "str", "type": "str", "direction": "vec3", "normal": "vec3",
@@ -164,6 +164,7 @@ class SolverSpec:
     load_steps: int = 1
     line_search: bool = True
     memory_limit_gb: float | None = None   # None: MEMBRANE_WING_MEMORY_LIMIT_GB, else 75 % of RAM
+    stability: bool = True   # the stability test of every converged coupled equilibrium
 
 
 @dataclass(frozen=True)

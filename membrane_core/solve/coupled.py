@@ -66,6 +66,7 @@ class AeroelasticModel:
     rho: float
     aero_stiffness: str = "follower"
     geometry_tolerance: float = 1e-12
+    assess_stability: bool = True   # [solver] stability: the test of the converged state
 
 
 @dataclass
@@ -330,7 +331,9 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     `full` tangent (there it needs one lattice solve more than the outer iterations but
     half the Newton steps, measured) and runs the ramp. merit: Newton's line
     search test, "correction" (natural monotonicity) or "residual" (Armijo; newton.py).
-    assess_stability False skips the stability test of the converged state (stable None).
+    assess_stability False (or the model's, `[solver] stability = false`) skips the
+    stability test of the converged state (stable None); the load ramp still assesses its
+    intermediate steps (fold detection).
     fallback_guess: (label, guess, budget), tried after the tensioned guess and before the
     ramp: guess() -> positions (n, 3) m or None, called only when it is needed (a coarse-mesh
     solution costs its own solve); with it, a stalled frozen-lattice solve from the tensioned
@@ -450,7 +453,8 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     converged = bool(res.converged and lam >= 1.0)
     status = "converged" if converged else "luffing" if fold else "not_converged"
     x = rmap.positions(x_ref, q if converged else res.q, lam if converged else min(1.0, lam + dlam))
-    stab = equilibrium_stability(model, q, cache) if converged and assess_stability else None
+    stab = equilibrium_stability(model, q, cache) if converged and assess_stability and model.assess_stability \
+        else None
     if converged:
         reason = unstable_reason(stab, res.reason)
     elif fold:
