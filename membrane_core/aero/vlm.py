@@ -402,19 +402,36 @@ def _induced(lattice: Lattice, xv: np.ndarray, vort: _Vortices, points: np.ndarr
     return v if lattice.wake is None else v + wake_mod.chain_induced(lattice, xv, points, leg_gamma)
 
 
-def influence(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """The lattice on one shape, computed once for the influence matrix, the right-hand
+    side and the loads: lattice nodes xv (v, 3) m, control_points() (cp, normals, areas)
+    and the vortex copies (_Vortices)."""
+
+    xv: np.ndarray
+    geometry: tuple
+    vortices: _Vortices
+
+
+def shape(lattice: Lattice, x: np.ndarray, onset) -> Shape:
+    """Shape of the lattice on mesh node positions x (n, 3) m in the given onset."""
+    xv = lattice.lattice_nodes(x)
+    return Shape(xv, control_points(lattice, xv, onset), _vortices(lattice, xv, onset))
+
+
+def influence(lattice: Lattice, x: np.ndarray, onset, *, on: Shape | None = None) -> np.ndarray:
     """Aerodynamic influence matrix (m, m), 1/m, for mesh node positions x (n, 3) m:
     normal velocity at control point i per unit loop strength of element j, images and
-    wake included."""
-    xv = lattice.lattice_nodes(x)
-    cp, nrm, _ = control_points(lattice, xv, onset)
-    return _influence(lattice, xv, cp, nrm, _vortices(lattice, xv, onset))
+    wake included. on: shape(lattice, x, onset), when already computed."""
+    on = shape(lattice, x, onset) if on is None else on
+    cp, nrm, _ = on.geometry
+    return _influence(lattice, on.xv, cp, nrm, on.vortices)
 
 
-def rhs(lattice: Lattice, x: np.ndarray, onset) -> np.ndarray:
+def rhs(lattice: Lattice, x: np.ndarray, onset, *, on: Shape | None = None) -> np.ndarray:
     """No-penetration right-hand side (m,) m/s: minus the onset's normal component at the
-    control points, for mesh node positions x."""
-    cp, nrm, _ = control_points(lattice, lattice.lattice_nodes(x), onset)
+    control points, for mesh node positions x (on: as influence())."""
+    cp, nrm, _ = control_points(lattice, lattice.lattice_nodes(x), onset) if on is None else on.geometry
     return _no_penetration(onset, cp, nrm)
 
 
@@ -432,16 +449,14 @@ def solve(lattice: Lattice, x: np.ndarray, onset, rho: float) -> VLMSolution:
     factors (a rigid solve needs no derivatives; the coupled solve factors its own).
     The geometry (lattice nodes, control points, vortex copies) is computed once and
     shared by the influence matrix, the right-hand side and the loads."""
-    xv = lattice.lattice_nodes(x)
-    cp, nrm, area = control_points(lattice, xv, onset)
-    vort = _vortices(lattice, xv, onset)
-    aic = _influence(lattice, xv, cp, nrm, vort)
-    b = _no_penetration(onset, cp, nrm)
+    on = shape(lattice, x, onset)
+    aic = influence(lattice, x, onset, on=on)
+    b = rhs(lattice, x, onset, on=on)
     with kernels.one_blas_thread():
         gamma = refined_solve(aic, b)
         if gamma is None:
             gamma = scipy.linalg.lu_solve(factor(aic, overwrite=True), b, check_finite=False)
-    return _loads(lattice, xv, (cp, nrm, area), vort, onset, rho, gamma)
+    return loads(lattice, x, onset, rho, gamma, on=on)
 
 
 def _checked_norm(aic: np.ndarray, norm: str) -> float:
@@ -509,7 +524,8 @@ def factor(aic: np.ndarray, *, overwrite: bool = False):
     return lu, piv
 
 
-def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray, *, factors=None) -> VLMSolution:
+def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray, *, factors=None,
+          on: Shape | None = None) -> VLMSolution:
     """Segment forces, pressure jumps, totals and Trefftz drag for loop strengths gamma on
     mesh node positions x.
 
@@ -517,10 +533,10 @@ def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray,
     Trefftz drag by a fraction that does not vanish with refinement (docs/vlm.md); the
     difference is added along the drag direction to the free segments that carry
     leading-edge suction, in proportion to their suction, so that the force the membrane
-    feels has the far-field induced drag. `near_field_drag` keeps the uncorrected value."""
-    xv = lattice.lattice_nodes(x)
-    geometry = control_points(lattice, xv, onset)
-    return _loads(lattice, xv, geometry, _vortices(lattice, xv, onset), onset, rho, gamma, factors)
+    feels has the far-field induced drag. `near_field_drag` keeps the uncorrected value.
+    on: shape(lattice, x, onset), when already computed."""
+    on = shape(lattice, x, onset) if on is None else on
+    return _loads(lattice, on.xv, on.geometry, on.vortices, onset, rho, gamma, factors)
 
 
 def _loads(lattice: Lattice, xv: np.ndarray, geometry: tuple, vort: _Vortices, onset, rho: float,

@@ -107,11 +107,12 @@ def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache
     lat = model.lattice
     if cache.last is not None and np.array_equal(cache.last[0], x):
         return cache.last[1]
-    b = vlm.rhs(lat, x, model.onset)
+    on = vlm.shape(lat, x, model.onset)          # one geometry for the matrix, rhs and loads
+    b = vlm.rhs(lat, x, model.onset, on=on)
     if cache.x is not None and np.abs(x - cache.x).max() <= model.geometry_tolerance:
         gamma = scipy.linalg.lu_solve(cache.factors, b, check_finite=False)
     else:
-        aic = vlm.influence(lat, x, model.onset)
+        aic = vlm.influence(lat, x, model.onset, on=on)
         cache.matrices += 1
         gamma = None if cache.factors is None else lattice_strengths(aic, cache.factors, b)
         if gamma is None:
@@ -120,7 +121,7 @@ def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache
             gamma = scipy.linalg.lu_solve(cache.factors, b, check_finite=False)
         else:
             cache.latest = (x.copy(), aic)
-    sol = vlm.loads(lat, x, model.onset, model.rho, gamma, factors=cache.factors)
+    sol = vlm.loads(lat, x, model.onset, model.rho, gamma, factors=cache.factors, on=on)
     cache.last = (x.copy(), sol)
     return sol
 

@@ -28,7 +28,10 @@ log = logging.getLogger(__name__)
 
 NEUTRAL = 1e-10  # eigenvalues with real part below this fraction of mean |diag K| count as zero
 EIGENVALUES = 6  # how many eigenvalues nearest zero are taken
-WOODBURY_MIN_DOFS = 3000  # a LatticeTangent larger than this is not formed (LatticeTangent.woodbury)
+# a LatticeTangent larger than this is not formed (LatticeTangent.woodbury). Measured on the
+# built-in mainsail, one thread: 3824 dofs dense 3.6 s, Woodbury 4.3 s; 6241 dofs 11.2 s both
+# (the dense way then holds J, A^-1 B and B as dense arrays: 1.7 GB peak)
+WOODBURY_MIN_DOFS = 5000
 
 
 @dataclass(frozen=True, eq=False)
