@@ -2,7 +2,8 @@
 memory from the unloaded (flat) shape, warm re-solves after +1 and -1 deg of incidence
 (AWA for the mainsail, alpha for the triangular sail), a warm quasi-static step through
 the FMU's co-simulation layer (cosim.equilibrium, which rebuilds nothing when the model
-cache holds the case), and a scaling table with the fitted growth exponent and the time
+cache holds the case; alternating +-1 deg, and a ramp of +0.5 deg per step with and
+without the secant predictor), and a scaling table with the fitted growth exponent and the time
 of one dense LU of the reduced tangent's size as the floor it is compared with.
 
 Each measurement runs in a fresh Python process (peak RSS is that process's). With
@@ -96,6 +97,17 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
             times.append(time.perf_counter() - t0)
             prev, x = inp, r.nodes
         step = {"cosim_steps": times, "cosim_converged": bool(r.converged)}
+        # a ramp (AWA +0.5 deg per step), with and without the secant predictor
+        # (cosim.secant_start), each from the cold equilibrium
+        for label, predictor in (("ramp_plain", False), ("ramp_secant", True)):
+            prev, x, before, ramp = cosim.default_inputs(case), flat.structure.positions, None, []
+            for k in range(1, 7):
+                inp = cosim.Inputs(AWS=prev.AWS, AWA=base + 0.5 * k)
+                t0 = time.perf_counter()
+                r = cosim.equilibrium(case, inp, prev, x, before=before if predictor else None)
+                ramp.append((time.perf_counter() - t0, int(r.iterations)))
+                before, prev, x = (prev, x), inp, r.nodes
+            step[label] = ramp
     return {"elements": mesh.n_elements, "dofs": k, "flat_s": t_flat, "flat_it": flat.iterations,
             "flat_status": flat.status, "up_s": t_up, "up_it": up.iterations, "down_s": t_down,
             "down_it": down.iterations, "warm_ok": bool(up.converged and down.converged),
@@ -151,6 +163,12 @@ def main() -> None:
             print(f"{name:>15} {r['elements']:>5} {r['dofs']:>5} {label:>4} | {r['flat_s']:>6.2f}s {lat('flat')} | "
                   f"{r['up_s']:>6.2f}s {lat('up')} {r['down_s']:>6.2f}s {lat('down')} | {med} | "
                   f"{r['peak_mb']:>7.0f} | {r['lu_s']:>7.3f}s", flush=True)
+            if "ramp_plain" in r:
+                # steps 3-6 of the ramp: the predictor has two equilibria behind it from step 2 on
+                p, q = (np.array(r[k][2:]) for k in ("ramp_plain", "ramp_secant"))
+                print(f"{'':>15} ramp AWA +0.5 deg/step, steps 3-6: warm start {np.median(p[:, 0]):.3f} s median "
+                      f"({p[:, 1].tolist()} iterations), secant start {np.median(q[:, 0]):.3f} s "
+                      f"({q[:, 1].tolist()} iterations)", flush=True)
         if (name, n, "old") in rows:
             new, old = rows[(name, n, "new")], rows[(name, n, "old")]
             rel = np.abs(np.subtract(new["force"], old["force"])).max() / np.abs(old["force"]).max()

@@ -291,13 +291,16 @@ def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[Aer
 
 
 def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
-          warm_iterations: int | None = None, wake0: np.ndarray | None = None) -> Result:
+          warm_iterations: int | None = None, wake0: np.ndarray | None = None,
+          predicted: np.ndarray | None = None) -> Result:
     """Solve a case: rigid=True freezes the shape (pure aerodynamics); a case with
     [aero] enabled = false is a structure-only solve under [load] pressure; otherwise the
     coupled aeroelastic solve (warm-started from node positions x0 when given, with at
     most `warm_iterations` Newton iterations before a fresh start; default: the case's
     max_iterations). With [aero] wake = "relaxed", wake0 is a neighbouring solve's wake
-    (its fields["wake"]) to start the relaxation from, with x0."""
+    (its fields["wake"]) to start the relaxation from, with x0. predicted: a start
+    extrapolated along the inputs' path, tried before x0 (cosim.secant_start; not used with
+    a relaxed wake)."""
     if rigid:
         return solve_rigid(case)
     if not case.aero.enabled:
@@ -310,7 +313,8 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
                                                      wake0)
         out = replace(out, iterations=total)
     else:
-        out, model, mesh = solve_coupled_case(case, x0, warm_iterations=warm_iterations)
+        out, model, mesh = solve_coupled_case(case, x0, warm_iterations=warm_iterations,
+                                              **({} if predicted is None else {"predicted": predicted}))
     sr = out.structure
     ed = float(np.mean(model.structure.material.Ed)) if hasattr(model.structure.material, "Ed") else None
     area, chord = reference_values(case, mesh)
@@ -352,6 +356,7 @@ def coarse_guess(case: Case, model: AeroelasticModel, sequencing: str, options: 
     if small is None:
         return None, 0
     loose = replace(small, solver=replace(small.solver, tolerance=max(small.solver.tolerance, SEQUENCE_TOLERANCE)))
+    options = {k: v for k, v in options.items() if k != "predicted"}     # this mesh's, not the coarse one's
     c_out, c_model, _ = solve_coupled_case(loose, sequencing=sequencing, **{**options, "assess_stability": False})
     if not c_out.converged or c_model.structure.mesh.n_elements >= model.structure.mesh.n_elements:
         return None, 0

@@ -143,6 +143,39 @@ def tearing(base: Case, result: Result, limit: float = 0.2) -> str | None:
     return None
 
 
+# The predictor's test of direction measures input changes in these units: 1 m/s of AWS,
+# 1 deg of AWA and heel, 1 cm of a restraint displacement.
+_INPUT_SCALE = {"AWS": 1.0, "AWA": 1.0, "heel": 1.0, "displacement": 0.01}
+SECANT_ALIGNMENT = 0.05   # the new input change may differ from s times the last by this fraction
+SECANT_REACH = 2.0        # at most this many times the last change ahead
+
+
+def _input_vector(inputs: Inputs, groups: list[str]) -> np.ndarray:
+    d = [c / _INPUT_SCALE["displacement"] for g in groups for c in inputs.displacements.get(g, (0.0, 0.0, 0.0))]
+    return np.array([inputs.AWS / _INPUT_SCALE["AWS"], inputs.AWA / _INPUT_SCALE["AWA"],
+                     inputs.heel / _INPUT_SCALE["heel"], *d])
+
+
+def secant_start(before: tuple[Inputs, np.ndarray], previous: Inputs, x_previous: np.ndarray,
+                 inputs: Inputs) -> np.ndarray | None:
+    """A start for `inputs` extrapolated from the last two equilibria along the inputs' path:
+    x_previous + s (x_previous - x_before), when the new input change is s times the last
+    one (0 < s <= SECANT_REACH, within SECANT_ALIGNMENT of it in the units of _INPUT_SCALE);
+    None otherwise - a reversal, a turn or a standstill starts from x_previous as before.
+    before: (inputs, shape (n, 3) m) of the equilibrium before `previous`."""
+    inputs_before, x_before = before
+    groups = sorted(set(inputs.displacements) | set(previous.displacements) | set(inputs_before.displacements))
+    last = _input_vector(previous, groups) - _input_vector(inputs_before, groups)
+    new = _input_vector(inputs, groups) - _input_vector(previous, groups)
+    size = float(last @ last)
+    if size == 0.0 or not np.any(new) or np.shape(x_before) != np.shape(x_previous):
+        return None
+    s = float(new @ last) / size
+    if not 0.0 < s <= SECANT_REACH or np.linalg.norm(new - s * last) > SECANT_ALIGNMENT * np.linalg.norm(new):
+        return None
+    return x_previous + s * (x_previous - x_before)
+
+
 class StepBudgetExceeded(Exception):
     """A step used up its Newton-iteration or wall-time budget."""
 
@@ -150,10 +183,13 @@ class StepBudgetExceeded(Exception):
 def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndarray | None, *,
                 Ed: float | None = None, rho: float | None = None, sail_Ed: Mapping[str, float] | None = None,
                 wake0: np.ndarray | None = None, max_substeps: int = 8,
-                max_iterations: int | None = None, deadline: float | None = None) -> Result:
+                max_iterations: int | None = None, deadline: float | None = None,
+                before: tuple[Inputs, np.ndarray] | None = None) -> Result:
     """The quasi-static equilibrium for `inputs`, warm-started from shape x0 (reached for
-    `previous`). When the direct warm solve fails, the inputs are interpolated from
-    `previous` in 2, 4, ... sub-steps. Returns the last result (check .converged).
+    `previous`). With `before`, the (inputs, shape) of the equilibrium before that, a start
+    extrapolated along the inputs' path (secant_start) is tried first when the inputs keep
+    moving the way they did. When the direct warm solve fails, the inputs are interpolated
+    from `previous` in 2, 4, ... sub-steps. Returns the last result (check .converged).
 
     Budget: `max_iterations` caps the Newton iterations of each solve at what is left of
     the step's total, and no further solve starts once the total reaches it or the clock
@@ -163,7 +199,7 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
 
     wake = wake0        # a relaxed wake's start: the last converged solve's wake
 
-    def run(step_inputs: Inputs, x):
+    def run(step_inputs: Inputs, x, predicted=None):
         nonlocal spent, wake
         if deadline is not None and time.monotonic() > deadline:
             raise StepBudgetExceeded("the step's wall-time budget (max_step_time) is used up")
@@ -174,13 +210,16 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
                 raise StepBudgetExceeded(f"the step's budget of max_iterations = {max_iterations} Newton "
                                          "iterations is used up")
             case = replace(case, solver=replace(case.solver, max_iterations=min(case.solver.max_iterations, left)))
-        res = solve(case, x0=x, wake0=wake)
+        res = solve(case, x0=x, wake0=wake, **({} if predicted is None else {"predicted": predicted}))
         spent += res.iterations
         if res.converged:
             wake = res.fields.get("wake")
         return res
 
-    result = run(inputs, x0)
+    predicted = None
+    if before is not None and previous is not None and x0 is not None and wake0 is None:
+        predicted = secant_start(before, previous, x0, inputs)
+    result = run(inputs, x0, predicted)
     if result.converged or previous is None or x0 is None:
         return result
     try:

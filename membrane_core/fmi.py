@@ -65,6 +65,7 @@ class FmuModel:
     step_index: int = 0
     starts: dict[str, Any] = field(default_factory=dict)
     wake: np.ndarray | None = None      # a relaxed wake's last chain offsets (the next step's start)
+    before: tuple | None = None         # (inputs, shape) of the equilibrium before the last (the predictor's)
 
 
 @dataclass(frozen=True)
@@ -230,7 +231,7 @@ def _solve(model: FmuModel, inputs: cosim.Inputs, budgeted: bool):
             return cosim.equilibrium(model.base, inputs, model.last_inputs, model.x,
                                      Ed=float(v["Ed"]) if "Ed" in v else None, rho=float(v["rho"]),
                                      sail_Ed={s.name: float(v[f"{s.name}.Ed"]) for s in model.base.sails},
-                                     wake0=model.wake,
+                                     wake0=model.wake, before=model.before,
                                      max_iterations=int(v["max_iterations"]) if budgeted else None,
                                      deadline=time.monotonic() + limit if limit > 0 else None), None
     except cosim.StepBudgetExceeded:
@@ -282,6 +283,7 @@ def _advance(model: FmuModel, cold: bool) -> Outcome:
     problem = _write_vtu(model, mirror_result(result) if port else result, model.step_index + 1)
     if problem:
         return _not_solved(model, problem, cold, iterations=int(result.iterations))
+    model.before = None if model.x is None or model.last_inputs is None else (model.last_inputs, model.x)
     model.x, model.last_inputs, model.wake = result.nodes, solved_inputs, result.fields.get("wake")
     model.values.update(values)
     stable = getattr(result, "stable", None)   # None: the solver does not tell
@@ -341,30 +343,45 @@ def step(model: FmuModel) -> Outcome:
 
 def reset(model: FmuModel) -> None:
     model.values = dict(model.starts)
-    model.x, model.last_inputs, model.step_index, model.wake = None, None, 0, None
+    model.x, model.last_inputs, model.step_index, model.wake, model.before = None, None, 0, None, None
+
+
+def _inputs_data(inputs: cosim.Inputs | None) -> dict | None:
+    return None if inputs is None else {"AWS": inputs.AWS, "AWA": inputs.AWA, "heel": inputs.heel,
+                                        "displacements": {k: list(v) for k, v in inputs.displacements.items()}}
+
+
+def _inputs_from(data: dict | None) -> cosim.Inputs | None:
+    return None if data is None else cosim.Inputs(
+        AWS=float(data["AWS"]), AWA=float(data["AWA"]), heel=float(data["heel"]),
+        displacements={k: tuple(float(c) for c in v) for k, v in data["displacements"].items()})
 
 
 def save_state(model: FmuModel) -> dict:
     """The solver state as plain JSON-able data (no pickle)."""
-    li = model.last_inputs
+    before = None if model.before is None else {"inputs": _inputs_data(model.before[0]),
+                                                "x": np.asarray(model.before[1]).tolist()}
     return {"x": None if model.x is None else model.x.tolist(), "step_index": model.step_index,
             "wake": None if model.wake is None else np.asarray(model.wake).tolist(),
-            "last_inputs": None if li is None else {"AWS": li.AWS, "AWA": li.AWA, "heel": li.heel,
-                                                    "displacements": {k: list(v) for k, v in li.displacements.items()}},
+            "last_inputs": _inputs_data(model.last_inputs), "before": before,
             "values": {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in model.values.items()}}
 
 
 def restore_state(model: FmuModel, state: dict) -> None:
     """Restore a save_state() dictionary; ValueError (nothing changed) when it does not fit this FMU."""
     try:
-        x = None if state["x"] is None else np.asarray(state["x"], float)
         n = build_mesh(model.base).n_nodes
-        if x is not None and (x.shape != (n, 3) or not np.all(np.isfinite(x))):
-            raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
-        li = state["last_inputs"]
-        last = None if li is None else cosim.Inputs(
-            AWS=float(li["AWS"]), AWA=float(li["AWA"]), heel=float(li["heel"]),
-            displacements={k: tuple(float(c) for c in v) for k, v in li["displacements"].items()})
+
+        def shape(data):
+            x = None if data is None else np.asarray(data, float)
+            if x is not None and (x.shape != (n, 3) or not np.all(np.isfinite(x))):
+                raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
+            return x
+        x = shape(state["x"])
+        last = _inputs_from(state["last_inputs"])
+        b = state.get("before")        # absent in a state saved before the predictor
+        before = None if b is None or b["inputs"] is None or b["x"] is None else \
+            (_inputs_from(b["inputs"]), shape(b["x"]))
         values = {k: (math.nan if v is None else v) for k, v in state["values"].items()}
         unknown = set(values) - set(model.values)
         if unknown:
@@ -376,5 +393,5 @@ def restore_state(model: FmuModel, state: dict) -> None:
             raise ValueError(f"the wake has {wake.shape} offsets, it needs (legs, points, 3) finite ones")
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"the state lacks or mistypes {exc}") from None
-    model.x, model.last_inputs, model.step_index, model.wake = x, last, step_index, wake
+    model.x, model.last_inputs, model.step_index, model.wake, model.before = x, last, step_index, wake, before
     model.values.update(values)

@@ -148,3 +148,48 @@ def test_separated_output_follows_the_strips(model):
         v = model.values
         assert v["drag_total"] == pytest.approx(v["drag"] + v["drag_viscous"], rel=1e-12)
         assert v["drive_total"] < v["drive"]
+
+
+def test_steps_along_a_ramp_start_from_the_secant_and_reach_the_same_equilibrium(model):
+    # AWA 35 -> 36 -> 37 -> 38: from the third step on the start is extrapolated from the
+    # last two equilibria (cosim.secant_start); the outputs are those of a plain warm start
+    # to the solver's tolerance, and the predicted steps take fewer Newton iterations
+    plain_model = fmi.load_model(Path(model.base.source).parent)
+    assert fmi.initialise(plain_model).status == "ok"
+    predicted, plain = [], []
+    for awa in (36.0, 37.0, 38.0):
+        model.values["AWA"] = plain_model.values["AWA"] = awa
+        assert fmi.step(model).status == "ok"
+        plain_model.before = None                  # never a predictor: the warm start alone
+        assert fmi.step(plain_model).status == "ok"
+        predicted.append(model.values["iterations"])
+        plain.append(plain_model.values["iterations"])
+        for key in ("lift", "drag", "drive", "clew.Fx", "stress_max"):
+            assert model.values[key] == pytest.approx(plain_model.values[key], rel=1e-6), key
+    assert predicted[0] == plain[0]                # the first step has one equilibrium behind it
+    assert sum(predicted[1:]) < sum(plain[1:])
+
+
+def test_the_secant_start_extrapolates_only_along_the_inputs_path():
+    x0, x1 = np.zeros((3, 3)), np.ones((3, 3))
+    a, b = cosim.Inputs(AWS=8.0, AWA=35.0), cosim.Inputs(AWS=8.0, AWA=36.0)
+    ahead = cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=36.5))
+    np.testing.assert_allclose(ahead, 1.5)                       # half the last change further on
+    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=35.0)) is None   # a reversal
+    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=9.0, AWA=36.0)) is None   # a turn
+    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=39.0)) is None   # too far ahead
+    assert cosim.secant_start((a, x0), b, x1, b) is None                                  # no change
+
+
+def test_a_saved_state_keeps_the_predictor_history(model):
+    for awa in (36.0, 37.0):
+        model.values["AWA"] = awa
+        assert fmi.step(model).status == "ok"
+    state = fmi.save_state(model)
+    assert state["before"]["inputs"]["AWA"] == 36.0
+    other = fmi.load_model(Path(model.base.source).parent)
+    fmi.restore_state(other, state)
+    assert other.before[0] == model.before[0] and np.array_equal(other.before[1], model.before[1])
+    del state["before"]                            # a state saved before the predictor existed
+    fmi.restore_state(other, state)
+    assert other.before is None

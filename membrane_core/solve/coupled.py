@@ -53,6 +53,7 @@ from .structural import unstable_reason
 log = logging.getLogger(__name__)
 
 LAGGED_OUTER = 12  # frozen-lattice outer iterations (true lattice solves) of a start at the full load
+PREDICTED_BUDGET = 8  # Newton iterations of a predicted start (a co-simulation step takes 2-4 from it)
 FOLD_BUDGET = 20  # Newton iterations per ramp step once the smallest eigenvalue is falling
 
 
@@ -319,7 +320,8 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
                   max_halvings: int = 6, warm_iterations: int | None = None,
                   start_label: str = "warm start", x0_is_guess: bool = False,
                   frozen_lattice: bool = True, merit: str = "correction",
-                  assess_stability: bool = True, fallback_guess: tuple | None = None) -> CoupledResult:
+                  assess_stability: bool = True, fallback_guess: tuple | None = None,
+                  predicted: np.ndarray | None = None) -> CoupledResult:
     """Aeroelastic equilibrium. Starts tried in turn: x0 (n, 3) m, a warm start, given
     `warm_iterations` Newton iterations at the full load (default `solver.max_iterations`);
     then a tensioned-membrane guess at the full load; then a load ramp of `load_steps`
@@ -339,7 +341,9 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     ramp: guess() -> positions (n, 3) m or None, called only when it is needed (a coarse-mesh
     solution costs its own solve); with it, a stalled frozen-lattice solve from the tensioned
     guess moves on to this guess instead of handing over to plain Newton. Never raises for
-    non-convergence: the result's status and reason say what happened."""
+    non-convergence: the result's status and reason say what happened.
+    predicted: positions (n, 3) m extrapolated along the inputs' path (cosim.secant_start),
+    tried first with PREDICTED_BUDGET iterations, then x0 as usual."""
     st = model.structure
     rmap = st.restraints
     x_ref = st.mesh.nodes
@@ -353,6 +357,9 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
 
     def reduced(x):
         return rmap.T.T @ (np.asarray(x, float) - x_ref - rmap.prescribed).ravel()
+    if predicted is not None:
+        starts.append(("predicted start", reduced(predicted), min(st.max_iterations, PREDICTED_BUDGET),
+                       frozen_lattice and model.aero_stiffness != "full", False))
     if x0 is not None:
         starts.append((start_label, reduced(x0), min(st.max_iterations, warm_iterations or st.max_iterations),
                        frozen_lattice and (x0_is_guess or model.aero_stiffness != "full"), True))
