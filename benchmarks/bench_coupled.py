@@ -101,8 +101,8 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
         # (cosim.secant_start), each from the cold equilibrium
         for label, predictor in (("ramp_plain", False), ("ramp_secant", True)):
             prev, x, before, ramp = cosim.default_inputs(case), flat.structure.positions, None, []
-            for k in range(1, 7):
-                inp = cosim.Inputs(AWS=prev.AWS, AWA=base + 0.5 * k)
+            for j in range(1, 7):
+                inp = cosim.Inputs(AWS=prev.AWS, AWA=base + 0.5 * j)
                 t0 = time.perf_counter()
                 r = cosim.equilibrium(case, inp, prev, x, before=before if predictor else None)
                 ramp.append((time.perf_counter() - t0, int(r.iterations)))

@@ -2,8 +2,9 @@
 worker in fmu_src/ only map FMI variables to these functions).
 
 Each communication point is the quasi-static equilibrium for the inputs at the end of the
-step, warm-started from the previous shape. A large input jump is crossed by internal
-continuation (the inputs are interpolated in sub-steps). The variable names produced
+step, warm-started from the previous shape, or first from the secant of the last two
+shapes when the inputs keep moving along their last change (secant_start). A large input
+jump is crossed by internal continuation (the inputs are interpolated in sub-steps). The variable names produced
 here are the FMU's contract (README, "MembraneWing.fmu").
 """
 from __future__ import annotations
