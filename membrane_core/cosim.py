@@ -17,6 +17,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .aero.flow import heel_rotation
 from .analysis import solve
 from .io.case import Case
 from .io.results import Result
@@ -177,6 +178,15 @@ def secant_start(before: tuple[Inputs, np.ndarray], previous: Inputs, x_previous
     return x_previous + s * (x_previous - x_before)
 
 
+def heeled(base: Case, x: np.ndarray, from_deg: float, to_deg: float) -> np.ndarray:
+    """Shape x (n, 3) m of the rig at heel from_deg, turned rigidly to heel to_deg (boat
+    frame: the rig heels about the x axis through the origin, analysis.rig_for); a start
+    for a solve at the new heel that keeps the sail's shape relative to its supports."""
+    if base.frame != "boat" or from_deg == to_deg:
+        return x
+    return np.asarray(x) @ heel_rotation(to_deg - from_deg).T
+
+
 class StepBudgetExceeded(Exception):
     """A step used up its Newton-iteration or wall-time budget."""
 
@@ -200,8 +210,10 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
 
     wake = wake0        # a relaxed wake's start: the last converged solve's wake
 
-    def run(step_inputs: Inputs, x, predicted=None):
+    def run(step_inputs: Inputs, x, predicted=None, x_heel=None):
         nonlocal spent, wake
+        if x is not None and x_heel is not None:          # the start turned with the rig
+            x = heeled(base, x, x_heel, step_inputs.heel)
         if deadline is not None and time.monotonic() > deadline:
             raise StepBudgetExceeded("the step's wall-time budget (max_step_time) is used up")
         case = case_for(base, step_inputs, Ed=Ed, rho=rho, sail_Ed=sail_Ed)
@@ -219,8 +231,10 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
 
     predicted = None
     if before is not None and previous is not None and x0 is not None and wake0 is None:
-        predicted = secant_start(before, previous, x0, inputs)
-    result = run(inputs, x0, predicted)
+        # both shapes turned to the new heel first: the secant extrapolates the shape, not the rig's tilt
+        predicted = secant_start((before[0], heeled(base, before[1], before[0].heel, inputs.heel)), previous,
+                                 heeled(base, x0, previous.heel, inputs.heel), inputs)
+    result = run(inputs, x0, predicted, None if previous is None else previous.heel)
     if result.converged or previous is None or x0 is None:
         return result
     try:
@@ -233,7 +247,7 @@ def _continuation(inputs, previous, x0, result, run, max_substeps):
     """Interpolate the inputs from `previous` in 2, 4, ... sub-steps (run(inputs, x) solves one)."""
     n = 2
     while n <= max_substeps:
-        x, ok = x0, True
+        x, x_heel, ok = x0, previous.heel, True
         for k in range(1, n + 1):
             t = k / n
             mid = Inputs(AWS=previous.AWS + t * (inputs.AWS - previous.AWS),
@@ -242,11 +256,11 @@ def _continuation(inputs, previous, x0, result, run, max_substeps):
                          displacements={g: tuple(np.add(previous.displacements.get(g, (0, 0, 0)),
                                                         t * np.subtract(d, previous.displacements.get(g, (0, 0, 0)))))
                                         for g, d in inputs.displacements.items()})
-            result = run(mid, x)
+            result = run(mid, x, x_heel=x_heel)
             if not result.converged:
                 ok = False
                 break
-            x = result.nodes
+            x, x_heel = result.nodes, mid.heel
         if ok:
             return result
         n *= 2

@@ -100,13 +100,15 @@ def test_continuation_interpolates_the_inputs_linearly_in_halved_steps():
 
     previous = cosim.Inputs(AWS=8.0, AWA=30.0, heel=0.0, displacements={"clew": (0.0, 0.0, 0.0)})
     target = cosim.Inputs(AWS=10.0, AWA=40.0, heel=4.0, displacements={"clew": (0.4, -0.2, 0.0)})
-    seen = []
+    seen, heels = [], []
 
-    def run(step, x):
+    def run(step, x, x_heel=None):
         seen.append(step)
+        heels.append(x_heel)            # the heel the start shape x was reached at
         return SimpleNamespace(converged=len(seen) > 1, nodes=x)   # the 2-step try fails at once
 
     cosim._continuation(target, previous, "x0", SimpleNamespace(converged=False), run, max_substeps=8)
+    assert heels == [0.0, 0.0, 1.0, 2.0, 3.0]
     got = [(s.AWS, s.AWA, s.heel, s.displacements["clew"]) for s in seen]
     want = [(9.0, 35.0, 2.0, (0.2, -0.1, 0.0))] + [
         (8.0 + 0.5 * k, 30.0 + 2.5 * k, 1.0 * k, (0.1 * k, -0.05 * k, 0.0)) for k in range(1, 5)]
@@ -193,3 +195,19 @@ def test_a_saved_state_keeps_the_predictor_history(model):
     del state["before"]                            # a state saved before the predictor existed
     fmi.restore_state(other, state)
     assert other.before is None
+
+
+def test_a_heel_change_starts_from_the_shape_turned_with_the_rig(model, monkeypatch):
+    # the rig heels about x through the origin: the last shape turned by the heel change
+    # keeps the sail on its supports, the same equilibrium in fewer Newton iterations
+    # than from the untilted shape (measured on the 400-element mainsail: 4-5 against 14-16)
+    base, prev, x = model.base, model.last_inputs, model.x
+    inputs = cosim.Inputs(AWS=prev.AWS, AWA=prev.AWA, heel=prev.heel + 3.0, displacements=prev.displacements)
+    R = cosim.heel_rotation(3.0)
+    np.testing.assert_allclose(cosim.heeled(base, x, prev.heel, prev.heel + 3.0), x @ R.T)
+    turned = cosim.equilibrium(base, inputs, prev, x)
+    monkeypatch.setattr(cosim, "heeled", lambda base, x, a, b: x)
+    untilted = cosim.equilibrium(base, inputs, prev, x)
+    assert turned.converged and untilted.converged
+    assert turned.iterations < untilted.iterations
+    np.testing.assert_allclose(turned.force, untilted.force, rtol=1e-6)

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg  # noqa: F401  (sp.linalg.splu, gmres)
 
 from ..aero import vlm
+from . import sparse_lu
 from ..structure.loads import pressure_forces, skew
 from ..structure.model import StructuralModel
 
@@ -243,8 +244,7 @@ class LatticeTangent:
             raise RuntimeError("the influence matrix is not kept")
         n = self.shape[0]
         Ks = (self.K - shift * sp.identity(n, format="csr")).tocsc() if shift else self.K.tocsc()
-        lu = sp.linalg.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
-                            options={"SymmetricMode": True})
+        lu = sparse_lu.factor(Ks)
         KD = lu.solve(self.D.toarray())                                           # (k, m)
         C = self.aic - self.B @ KD
         c_lu = scipy.linalg.lu_factor(C, check_finite=False)
@@ -254,7 +254,7 @@ class LatticeTangent:
         def dense_sign(f) -> int:
             d = np.diag(f[0])
             return int((-1) ** np.sum(f[1] != np.arange(len(d))) * np.prod(np.sign(d)))
-        sign = _det_sign_sparse(lu) * dense_sign(c_lu) * dense_sign(self.factors)
+        sign = _det_sign_sparse(lu.lu) * dense_sign(c_lu) * dense_sign(self.factors)
 
         def solve(b: np.ndarray) -> np.ndarray:
             y = lu.solve(b)
@@ -278,8 +278,7 @@ class LatticeTangent:
         n = self.shape[0]
         P = (self.K + shift * sp.identity(n, format="csr")) if shift else self.K
         try:
-            lu = sp.linalg.splu(P.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
-                                options={"SymmetricMode": True})
+            lu = sparse_lu.factor(P)
         except RuntimeError:
             return _factor(self.toarray(), shift)
         dense_solve = None

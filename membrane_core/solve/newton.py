@@ -41,6 +41,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import sparse_lu
+
 log = logging.getLogger(__name__)
 
 _PIVOT_TOL = 1e-12  # |U_ii| below this fraction of max |U_ii|: the tangent is singular
@@ -78,12 +80,12 @@ def _factor(K, shift: float):
         A = (K + shift * sp.identity(n, format="csr")).tocsc() if shift else sp.csc_matrix(K)
         try:
             # symmetric-pattern ordering with preference for diagonal pivots: the FE
-            # tangent is structurally symmetric (about 30 % faster than COLAMD here)
-            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
-                           options={"SymmetricMode": True})
+            # tangent is structurally symmetric (about 30 % faster than COLAMD here),
+            # found once per sparsity pattern (sparse_lu.py)
+            lu = sparse_lu.factor(A)
         except RuntimeError:  # "Factor is exactly singular"
             raise _Singular(_null_vector(A)) from None
-        u = np.abs(lu.U.diagonal())
+        u = np.abs(lu.lu.U.diagonal())
         if u.size and u.min() < _PIVOT_TOL * u.max():
             raise _Singular(_null_vector(A))
         return lu.solve

@@ -24,6 +24,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import sparse_lu
+
 log = logging.getLogger(__name__)
 
 NEUTRAL = 1e-10  # eigenvalues with real part below this fraction of mean |diag K| count as zero
@@ -115,8 +117,8 @@ def _assess(K) -> Stability:
         op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     elif sp.issparse(K):
         A = (K - shift * sp.identity(n, format="csc")).tocsc()
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01, options={"SymmetricMode": True})
-        det_sign = _det_sign_sparse(lu)
+        lu = sparse_lu.factor(A)
+        det_sign = _det_sign_sparse(lu.lu)
         op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
     else:
         A = np.asarray(K, float) - shift * np.eye(n)

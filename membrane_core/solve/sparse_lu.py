@@ -1,0 +1,59 @@
+"""Sparse LU of the reduced tangents, with the fill-reducing ordering found once per
+sparsity pattern.
+
+A tangent's pattern is fixed by the mesh, the restraints and the lattice, while Newton
+factorises it at every iteration. SuperLU's minimum-degree ordering on the pattern of
+A^T + A (with the diagonal preferred as pivot: the tangent is structurally symmetric) was
+about half of each factorisation (measured on the mainsail's 1600-dof tangent: 28.4 ms with
+the ordering, 15.1 ms for the same elimination with it given, the fill equal). So the first
+factorisation of a pattern keeps its ordering, and later ones factor the symmetrically
+permuted matrix in that order. The ordering is a function of the pattern alone, so a result
+does not depend on which matrices were factorised before.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+_OPTIONS = dict(diag_pivot_thresh=0.01, options={"SymmetricMode": True})
+_ORDERINGS: OrderedDict = OrderedDict()   # pattern key -> ordering p (A[p][:, p] is factorised)
+_KEEP = 16                                # patterns remembered (a rig and its coarse meshes)
+
+
+class TangentLU:
+    """LU factors of A (n, n) as A[p][:, p] = P A P^T (p None: A itself). solve(b) takes
+    b (n,) or (n, r); `lu` is SuperLU's object for the permuted matrix (its U diagonal and
+    permutations give det A's sign: a symmetric permutation leaves the determinant)."""
+
+    def __init__(self, lu, p: np.ndarray | None):
+        self.lu, self.p = lu, p
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.p is None:
+            return self.lu.solve(b)
+        x = np.empty_like(np.asarray(b, float))
+        x[self.p] = self.lu.solve(np.asarray(b, float)[self.p])
+        return x
+
+
+def _key(A: sp.csc_matrix) -> tuple:
+    return A.shape[0], A.nnz, hash(A.indptr.tobytes()), hash(A.indices.tobytes())
+
+
+def factor(A) -> TangentLU:
+    """Sparse LU of A (sparse, square); RuntimeError as scipy's splu when A is singular."""
+    A = sp.csc_matrix(A)
+    A.sort_indices()
+    key = _key(A)
+    p = _ORDERINGS.get(key)
+    if p is None:
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", **_OPTIONS)
+        _ORDERINGS[key] = np.argsort(lu.perm_c)
+        if len(_ORDERINGS) > _KEEP:
+            _ORDERINGS.popitem(last=False)
+        return TangentLU(lu, None)
+    _ORDERINGS.move_to_end(key)
+    return TangentLU(spla.splu(A[p][:, p].tocsc(), permc_spec="NATURAL", **_OPTIONS), p)
