@@ -377,7 +377,7 @@ def solve_coupled_case(case: Case, x0: np.ndarray | None = None, *, warm_iterati
     the tensioned guess; "off" never. Measured on the built-in cases (docs/coupled.md):
     the mainsail's coarse guess (its corner rings held by fewer nodes on the coarser mesh)
     is a poorer start than the tensioned guess at 1024-2500 elements and was spent in
-    vain; the triangular sail's is the better one at 2601 elements (4.2 against 5.6 s).
+    vain; the triangular sail's is the better one at 2601 elements (3.7 against 6.1 s).
     The coarse levels' iterations are counted in the result's `iterations`; the converged
     answer is this mesh's, the start only changes the path.
     options: passed to solve_coupled on every level (frozen_lattice, merit)."""
