@@ -8,7 +8,7 @@ import numpy as np
 
 from .aero import vlm
 from .aero.kernels import one_blas_thread
-from .io.case import Case, CaseError, FlowSpec, build_mesh, reference_values
+from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
 from .solve.coupled import AeroelasticModel, CoupledResult, solve_coupled
 from .aero.flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
 from .io.mesh import MeshError, element_areas
@@ -334,8 +334,6 @@ SEQUENCE_MIN_ELEMENTS = 150
 # from the one the FMU's path reaches (docs/convergence.md); kept at 30.
 SEQUENCE_BUDGET = 30
 SEQUENCE_TOLERANCE = 1e-4  # a coarse level need only be closer than its discretisation error
-#: where the coarse-mesh guess goes among the starts from flat (solve_coupled_case)
-SEQUENCING = ("fallback", "first", "off")
 
 
 def coarse_case(case: Case) -> Case | None:
@@ -366,21 +364,22 @@ def coarse_guess(case: Case, model: AeroelasticModel, sequencing: str, options: 
 
 
 def solve_coupled_case(case: Case, x0: np.ndarray | None = None, *, warm_iterations: int | None = None,
-                       sequencing: str = "fallback", **options) -> tuple[CoupledResult, AeroelasticModel, object]:
+                       sequencing: str | None = None, **options) -> tuple[CoupledResult, AeroelasticModel, object]:
     """The coupled solve of a case on one BLAS thread -> (result, model, mesh).
 
     Without a start x0 and on a generated mesh of more than SEQUENCE_MIN_ELEMENTS
     elements, mesh sequencing: the solution on the mesh of half the divisions (coarse_guess),
     interpolated onto this mesh, is a first guess (SEQUENCE_BUDGET iterations). sequencing
-    "fallback" (the default) tries it only when the frozen-lattice solve from the
-    tensioned-membrane guess stalls, and computes it only then; "first" tries it before
-    the tensioned guess; "off" never. Measured on the built-in cases (docs/coupled.md):
+    (default: the case's `[solver] sequencing`) "fallback" tries it only when the
+    frozen-lattice solve from the tensioned-membrane guess stalls, and computes it only
+    then; "first" tries it before the tensioned guess; "off" never. Measured on the built-in cases (docs/coupled.md):
     the mainsail's coarse guess (its corner rings held by fewer nodes on the coarser mesh)
     is a poorer start than the tensioned guess at 1024-2500 elements and was spent in
     vain; the triangular sail's is the better one at 2601 elements (3.7 against 6.1 s).
     The coarse levels' iterations are counted in the result's `iterations`; the converged
     answer is this mesh's, the start only changes the path.
     options: passed to solve_coupled on every level (frozen_lattice, merit)."""
+    sequencing = case.solver.sequencing if sequencing is None else sequencing
     if sequencing not in SEQUENCING:
         raise ValueError(f"sequencing must be one of {SEQUENCING}, not {sequencing!r}")
     model, mesh = build_aeroelastic(case)

@@ -56,10 +56,12 @@ def test_mesh_sequencing_gives_the_fine_mesh_equilibrium():
 
 
 def test_coarse_mesh_guess_is_solved_only_when_the_tensioned_guess_stalls(monkeypatch):
-    # the default order from flat: the tensioned-membrane guess first; the coarse-mesh
-    # solution is computed and tried only when that start's frozen-lattice solve stalls,
-    # which a tensioned guess a hundred times too deep forces here
-    case = load_case("triangular-sail", ["mesh.divisions=[13]", "solver.aero_stiffness=full"])
+    # the default order from flat ([solver] sequencing = "fallback"; the built-in triangular
+    # sail sets "first"): the tensioned-membrane guess first; the coarse-mesh solution is
+    # computed and tried only when that start's frozen-lattice solve stalls, which a
+    # tensioned guess a hundred times too deep forces here
+    case = load_case("triangular-sail", ["mesh.divisions=[13]", "solver.aero_stiffness=full",
+                                         "solver.sequencing=fallback"])
     calls = []
     real = analysis.coarse_guess
     monkeypatch.setattr(analysis, "coarse_guess", lambda *a: calls.append(1) or real(*a))
@@ -72,6 +74,8 @@ def test_coarse_mesh_guess_is_solved_only_when_the_tensioned_guess_stalls(monkey
     assert fallback.log[0].startswith("coarse meshes") and "tensioned-membrane guess" in fallback.log[1]
     assert np.abs(fallback.structure.positions - first.structure.positions).max() < 1e-6
     assert np.abs(fallback.aero.force - first.aero.force).max() < 1e-7 * np.linalg.norm(first.aero.force)
+    with pytest.raises(Exception, match=r"\[solver\] sequencing = 'sometimes'; use one of fallback, first, off"):
+        load_case("triangular-sail", ["solver.sequencing=sometimes"])
 
 
 def test_natural_monotonicity_accepts_the_full_newton_step_of_a_stiff_problem():

@@ -44,7 +44,8 @@ _TABLES: dict[str, dict[str, str]] = {
                  "wrinkling": "bool", "prestress": "nonneg", "orthotropic": "table", "bending": "nonneg"},
     "load": {"pressure": "num"},
     "solver": {"tolerance": "pos", "max_iterations": "posint", "aero_stiffness": "str",
-               "load_steps": "posint", "line_search": "bool", "memory_limit_gb": "pos", "stability": "bool"},
+               "load_steps": "posint", "line_search": "bool", "memory_limit_gb": "pos", "stability": "bool",
+               "sequencing": "str"},
 }
 _ARRAYS: dict[str, dict[str, str]] = {
     "restraint": {"set": "str", "type": "str", "direction": "vec3", "normal": "vec3",
@@ -60,6 +61,7 @@ MAX_HEEL_DEG = 90.0
 _SET_KEYS = {"nearest", "line", "box", "boundary", "nodes", "path", "union", "tol"}
 RESTRAINT_TYPES = ("fixed", "slide_line", "slide_plane", "displacement", "force")
 AERO_STIFFNESS = ("none", "follower", "full")
+SEQUENCING = ("fallback", "first", "off")   # where the coarse-mesh guess goes among the starts from flat
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,7 @@ class SolverSpec:
     line_search: bool = True
     memory_limit_gb: float | None = None   # None: MEMBRANE_WING_MEMORY_LIMIT_GB, else 75 % of RAM
     stability: bool = True   # the stability test of every converged coupled equilibrium
+    sequencing: str = "fallback"   # the coarse-mesh guess from flat: after the tensioned guess, first, or off
 
 
 @dataclass(frozen=True)
@@ -549,6 +552,8 @@ def parse_case(data: Mapping[str, Any], source: str = "<case>", base_dir: Path |
     if solver.aero_stiffness not in AERO_STIFFNESS:
         raise CaseError(f"{source}: [solver] aero_stiffness = {solver.aero_stiffness!r}; "
                         f"use one of {', '.join(AERO_STIFFNESS)}")
+    if solver.sequencing not in SEQUENCING:
+        raise CaseError(f"{source}: [solver] sequencing = {solver.sequencing!r}; use one of {', '.join(SEQUENCING)}")
     return Case(name=top.get("name", Path(source).stem), frame=frame, description=top.get("description", ""),
                 mesh=mesh, sets=sets, aero=aero, flow=flow, material=material, restraints=restraints,
                 cables=cables, load=load, solver=solver, source=source,
