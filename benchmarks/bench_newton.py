@@ -5,7 +5,10 @@ variants of solve/coupled.py side by side in one process:
   old        Armijo line search on ||r||, plain Newton, no mesh sequencing (the earlier solver)
   natural    natural-monotonicity line search (newton.py), plain Newton
   frozen     natural + frozen-lattice outer iterations from the tensioned guess (lagged.py)
-  sequenced  frozen + mesh sequencing from flat (analysis.solve_coupled_case): the default
+  sequenced  frozen + the coarse-mesh solution as the first start from flat
+             (analysis.solve_coupled_case, sequencing "first")
+  default    the case's [solver] sequencing (built-in: the tensioned guess first and the
+             coarse-mesh solution only when it stalls; the triangular sail: "first")
 
 Printed per mesh: iterations (from flat: all meshes of the sequence, and the finest
 mesh's own in brackets), lattice solves on the finest mesh (influence matrices built)
@@ -28,7 +31,8 @@ VARIANTS = {
     "old": dict(sequencing="off", frozen_lattice=False, merit="residual"),
     "natural": dict(sequencing="off", frozen_lattice=False),
     "frozen": dict(sequencing="off"),
-    "sequenced": dict(),
+    "sequenced": dict(sequencing="first"),
+    "default": dict(),
 }
 
 
