@@ -39,6 +39,8 @@ def peak_rss_mb() -> float:
 def worker(name: str, divisions: int, extra: list[str]) -> dict:
     """One mesh in this process: from flat, warm +1 and -1 deg, two cosim steps, LU floor;
     extra: case overrides (KEY=VALUE) applied to every solve."""
+    import inspect
+
     import scipy.linalg
 
     from membrane_core import analysis, cosim
@@ -98,8 +100,9 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
             prev, x = inp, r.nodes
         step = {"cosim_steps": times, "cosim_converged": bool(r.converged)}
         # a ramp (AWA +0.5 deg per step), with and without the secant predictor
-        # (cosim.secant_start), each from the cold equilibrium
-        for label, predictor in (("ramp_plain", False), ("ramp_secant", True)):
+        # (cosim.secant_start), each from the cold equilibrium; a tree without it: neither
+        has_predictor = "before" in inspect.signature(cosim.equilibrium).parameters
+        for label, predictor in (("ramp_plain", False), ("ramp_secant", True)) if has_predictor else ():
             prev, x, before, ramp = cosim.default_inputs(case), flat.structure.positions, None, []
             for j in range(1, 7):
                 inp = cosim.Inputs(AWS=prev.AWS, AWA=base + 0.5 * j)

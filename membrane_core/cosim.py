@@ -229,12 +229,13 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
             wake = res.fields.get("wake")
         return res
 
+    start = x0 if x0 is None or previous is None else heeled(base, x0, previous.heel, inputs.heel)
     predicted = None
-    if before is not None and previous is not None and x0 is not None and wake0 is None:
+    if before is not None and previous is not None and start is not None and wake0 is None:
         # both shapes turned to the new heel first: the secant extrapolates the shape, not the rig's tilt
         predicted = secant_start((before[0], heeled(base, before[1], before[0].heel, inputs.heel)), previous,
-                                 heeled(base, x0, previous.heel, inputs.heel), inputs)
-    result = run(inputs, x0, predicted, None if previous is None else previous.heel)
+                                 start, inputs)
+    result = run(inputs, start, predicted)
     if result.converged or previous is None or x0 is None:
         return result
     try:
