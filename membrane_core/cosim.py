@@ -115,9 +115,9 @@ def mirrored_outputs(values: Mapping[str, float]) -> dict[str, float]:
 
 
 def case_for(base: Case, inputs: Inputs, *, Ed: float | None = None, rho: float | None = None,
-             sail_Ed: Mapping[str, float] | None = None) -> Case:
+             sail_Ed: Mapping[str, float] | None = None, stability: bool | None = None) -> Case:
     """The base case with the FMU's parameters and inputs applied (a rig: sail_Ed, each
-    sail's Ed by name)."""
+    sail's Ed by name; stability: [solver] stability, the test of each equilibrium)."""
     flow = base.flow
     if base.frame == "boat":
         flow = replace(flow, aws=inputs.AWS, awa_deg=inputs.AWA, heel_deg=inputs.heel, tws=None)
@@ -133,7 +133,8 @@ def case_for(base: Case, inputs: Inputs, *, Ed: float | None = None, rho: float 
         if r.type == "displacement" else r for r in base.restraints)
     sails = tuple(replace(s, material=replace(s.material, Ed=sail_Ed[s.name], E=None, thickness=None))
                   if sail_Ed and s.name in sail_Ed else s for s in base.sails)
-    return replace(base, flow=flow, material=material, restraints=restraints, sails=sails)
+    solver = base.solver if stability is None else replace(base.solver, stability=bool(stability))
+    return replace(base, flow=flow, material=material, restraints=restraints, sails=sails, solver=solver)
 
 
 def tearing(base: Case, result: Result, limit: float = 0.2) -> str | None:
@@ -195,7 +196,7 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
                 Ed: float | None = None, rho: float | None = None, sail_Ed: Mapping[str, float] | None = None,
                 wake0: np.ndarray | None = None, max_substeps: int = 8,
                 max_iterations: int | None = None, deadline: float | None = None,
-                before: tuple[Inputs, np.ndarray] | None = None) -> Result:
+                before: tuple[Inputs, np.ndarray] | None = None, stability: bool | None = None) -> Result:
     """The quasi-static equilibrium for `inputs`, warm-started from shape x0 (reached for
     `previous`). With `before`, the (inputs, shape) of the equilibrium before that, a start
     extrapolated along the inputs' path (secant_start) is tried first when the inputs keep
@@ -205,7 +206,8 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
     Budget: `max_iterations` caps the Newton iterations of each solve at what is left of
     the step's total, and no further solve starts once the total reaches it or the clock
     (time.monotonic()) passes `deadline`: the first result is returned then, not converged,
-    with the reason naming the budget and `iterations` the step's total."""
+    with the reason naming the budget and `iterations` the step's total. stability: the
+    FMU's check_stability, [solver] stability of every solve (None: the case's)."""
     spent = 0
 
     wake = wake0        # a relaxed wake's start: the last converged solve's wake
@@ -216,7 +218,7 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
             x = heeled(base, x, x_heel, step_inputs.heel)
         if deadline is not None and time.monotonic() > deadline:
             raise StepBudgetExceeded("the step's wall-time budget (max_step_time) is used up")
-        case = case_for(base, step_inputs, Ed=Ed, rho=rho, sail_Ed=sail_Ed)
+        case = case_for(base, step_inputs, Ed=Ed, rho=rho, sail_Ed=sail_Ed, stability=stability)
         if max_iterations is not None:
             left = max_iterations - spent
             if left <= 0:

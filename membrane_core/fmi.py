@@ -102,6 +102,9 @@ def variables_for(case: Case) -> list[Variable]:
         Variable("max_step_time", "Real", "parameter", "fixed",
                  "wall time one step may take (0: no limit); then the step stops", DEFAULT_MAX_STEP_TIME, "s",
                  min=0.0),
+        Variable("check_stability", "Boolean", "parameter", "fixed",
+                 "test each equilibrium's static stability (false: skip the test, a faster step; stable is then "
+                 "true)", bool(case.solver.stability)),
         Variable("AWS", "Real", "input", "continuous",
                  "apparent wind speed at the reference height" if boat else "onset flow speed", inputs.AWS, "m/s",
                  min=0.0),
@@ -231,7 +234,7 @@ def _solve(model: FmuModel, inputs: cosim.Inputs, budgeted: bool):
             return cosim.equilibrium(model.base, inputs, model.last_inputs, model.x,
                                      Ed=float(v["Ed"]) if "Ed" in v else None, rho=float(v["rho"]),
                                      sail_Ed={s.name: float(v[f"{s.name}.Ed"]) for s in model.base.sails},
-                                     wake0=model.wake, before=model.before,
+                                     wake0=model.wake, before=model.before, stability=bool(v["check_stability"]),
                                      max_iterations=int(v["max_iterations"]) if budgeted else None,
                                      deadline=time.monotonic() + limit if limit > 0 else None), None
     except cosim.StepBudgetExceeded:

@@ -129,3 +129,25 @@ def test_stability_test_can_be_left_out_and_changes_nothing_else():
     np.testing.assert_allclose(without.force, with_test.force, rtol=1e-12)
     with pytest.raises(Exception, match="stability"):
         load_case("mainsail", opts + ["solver.stability=3"])
+
+
+def test_follower_stability_test_reuses_the_lattice_factors(monkeypatch):
+    # the follower tangent holds no A^-1, so its stability test must not refactorise the
+    # influence matrix: a warm re-solve of the triangular sail builds one LU (its first
+    # lattice solve), and its stability is that of the tangent with the exact factors
+    case = load_case("triangular-sail", ["mesh.divisions=[9]"])
+    model, _ = analysis.build_aeroelastic(case)
+    assert model.aero_stiffness == "follower"
+    first = _solve(model)
+    warm_model, _ = analysis.build_aeroelastic(load_case("triangular-sail", ["mesh.divisions=[9]",
+                                                                             "flow.alpha_deg=21"]))
+    warm = _solve(warm_model, first.structure.positions)
+    assert warm.converged and warm.influence_builds == 1
+    q = warm.structure.q
+    cache = coupled._InfluenceCache()
+    x = warm_model.structure.restraints.positions(warm_model.structure.mesh.nodes, q, 1.0)
+    coupled.exact_factors(warm_model, x, cache)
+    K = coupled.coupled_residual(warm_model, 1.0, cache)(q)[1]()
+    exact = _assess(K)
+    assert warm.structure.stable == exact.stable
+    assert warm.structure.smallest_eigenvalue == pytest.approx(exact.smallest_real, rel=1e-9)

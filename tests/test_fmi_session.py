@@ -44,6 +44,29 @@ def test_an_unstable_equilibrium_is_a_warning_with_stable_false(model, monkeypat
     assert fmi.step(model).status == "ok" and model.values["stable"] is True
 
 
+def test_check_stability_false_skips_the_test_and_keeps_the_equilibrium(model, monkeypatch):
+    # the FMU parameter check_stability (start: the case's [solver] stability, true here)
+    # reaches every solve of a step: with it false the result is not assessed (stable None,
+    # the output stable stays true) and the equilibrium is the same bits as with the test
+    assert model.values["check_stability"] is True
+    seen = []
+    solve = cosim.equilibrium
+    monkeypatch.setattr(cosim, "equilibrium", lambda *a, **k: seen.append(solve(*a, **k)) or seen[-1])
+    state = fmi.save_state(model)
+    model.values["AWA"] = 36.0
+    assert fmi.step(model).status == "ok"
+    checked = dict(model.values)
+    fmi.restore_state(model, state)
+    model.values["check_stability"] = False
+    model.values["AWA"] = 36.0
+    assert fmi.step(model).status == "ok"
+    assert seen[0].stable is True and seen[1].stable is None and model.values["stable"] is True
+    assert seen[0].smallest_eigenvalue is not None and seen[1].smallest_eigenvalue is None
+    np.testing.assert_array_equal(seen[1].nodes, seen[0].nodes)
+    for name in ("drive", "side", "heel_moment", "lift", "drag"):
+        assert model.values[name] == checked[name], name
+
+
 def test_a_restored_state_must_fit_the_mesh(model):
     state = fmi.save_state(model)
     state["x"] = state["x"][:-1]

@@ -45,7 +45,8 @@ def test_model_description_is_valid_and_complete(fmu_path):
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
     names = {v.name: v for v in md.modelVariables}
-    for name in ["Ed", "rho", "strict", "results_dir", "max_iterations", "max_step_time", "stable", "AWS", "AWA",
+    for name in ["Ed", "rho", "strict", "results_dir", "max_iterations", "max_step_time", "check_stability",
+                 "stable", "AWS", "AWA",
                  "heel", "clew.dx", "clew.dy", "clew.dz",
                  "head.dz", "lift", "drag", "Fx", "Fy", "Fz", "Mx", "My", "Mz", "CL", "CDi", "drive", "side",
                  "heel_moment", "ce_height", "tack.Fx", "clew.Fy", "luff.Fx", "head.Fz", "leech_line.tension",
@@ -56,6 +57,7 @@ def test_model_description_is_valid_and_complete(fmu_path):
         if v.type == "Real" and v.name not in ("CL", "CDi", "wrinkled_fraction", "residual"):
             assert v.unit, v.name
     assert names["AWA"].unit == "deg"
+    assert names["check_stability"].type == "Boolean" and names["check_stability"].start == "true"
     assert float(names["AWS"].min) == 0.0
     # parameters: a stiffness or density at or below 1e-6 is refused by the declared min
     assert float(names["Ed"].min) == 1e-6 and float(names["rho"].min) == 1e-6

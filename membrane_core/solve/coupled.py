@@ -300,9 +300,12 @@ def fold_ahead(path: list[tuple[float, float]], target: float) -> str:
 def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: _InfluenceCache,
                           lam: float = 1.0) -> Stability | None:
     """Stability of the coupled equilibrium q at load factor lam from its reduced tangent
-    (with the case's aerodynamic stiffness; `full` is the complete linearisation)."""
+    (with the case's aerodynamic stiffness; `full` is the complete linearisation). Only
+    the `full` tangent holds A^-1, so only it needs the influence LU of this very shape
+    (exact_factors); the others are sparse and a new LU would be thrown away."""
     st = model.structure
-    exact_factors(model, st.restraints.positions(st.mesh.nodes, q, lam), cache)
+    if model.aero_stiffness == "full":
+        exact_factors(model, st.restraints.positions(st.mesh.nodes, q, lam), cache)
     K = coupled_residual(model, lam, cache)(q)[1]
     K = K() if callable(K) else K
     return assess(K)
