@@ -76,6 +76,8 @@ def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[s
     for a failing point."""
     from threadpoolctl import threadpool_limits
 
+    from .aero.kernels import serial_dense
+
     from .analysis import solve
 
     warm = () if point.start or prev is None else tuple(prev[2] or ())
@@ -86,9 +88,10 @@ def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[s
         c = load_case(case, items)
         if warm and any(x.shape != (build_mesh(c).n_nodes, 3) for _, x in warm):
             warm = ()       # a swept mesh key: the neighbours' shapes do not fit
-        # one BLAS thread per solve wherever it runs: dask workers start with one, and the
-        # same thread count gives the same rounding, so every backend writes the same bytes
-        with threadpool_limits(limits=1, user_api="blas"):
+        # one BLAS thread per solve wherever it runs, the largest dense operations included
+        # (kernels.serial_dense: the workers run side by side): dask workers start with one,
+        # and the same thread count gives the same rounding, so every backend writes the same bytes
+        with threadpool_limits(limits=1, user_api="blas"), serial_dense():
             result = solve(c, rigid=True) if rigid else \
                 solve(c, x0=predict(warm, point.values[-1]), warm_iterations=WARM_START_ITERATIONS)
         data = result.to_json()

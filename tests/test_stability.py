@@ -106,3 +106,42 @@ def test_mainsail_below_its_fold_reports_luffing_quickly():
         assert r.status == "luffing", r.reason
         assert r.iterations < 0.6 * 870, r.iterations
         assert r.reason.startswith("luffing: no stable equilibrium")
+
+
+def test_large_dense_algebra_takes_two_blas_threads_and_the_same_answer(monkeypatch):
+    # kernels.dense_threads: an operation above its size runs on two BLAS threads (on a
+    # machine with two cores), serial_dense() keeps one (a sweep's workers); the stability
+    # of an equilibrium is the same either way, to round-off. The size limit is lowered so
+    # that a small mesh's tangent counts as large.
+    import contextlib
+    import os
+
+    from threadpoolctl import threadpool_info
+
+    from membrane_core import analysis
+    from membrane_core.aero import kernels
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: dense_threads keeps one thread")
+
+    def blas_threads():
+        return max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+    with analysis.one_blas_thread():
+        with kernels.dense_threads(1e12):
+            assert blas_threads() == 2
+        with kernels.serial_dense(), kernels.dense_threads(1e12):
+            assert blas_threads() == 1
+        with kernels.dense_threads(1e6):
+            assert blas_threads() == 1
+        assert blas_threads() == 1
+    case = load_case("mainsail", ["mesh.divisions=[8]", "solver.aero_stiffness=full"])
+    model, _ = build_aeroelastic(case)
+    r = coupled.solve_coupled(model, assess_stability=False)
+    q = r.structure.q
+    found = {}
+    for label, serial in (("two", False), ("one", True)):
+        monkeypatch.setattr(kernels, "_DENSE_WORK", 0.0)
+        with analysis.one_blas_thread(), (kernels.serial_dense() if serial else contextlib.nullcontext()):
+            found[label] = coupled.equilibrium_stability(model, q, coupled._InfluenceCache())
+    assert found["two"].stable == found["one"].stable is True
+    assert found["two"].determinant_sign == found["one"].determinant_sign == 1
+    assert found["two"].smallest_real == pytest.approx(found["one"].smallest_real, rel=1e-8)

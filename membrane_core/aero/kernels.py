@@ -332,6 +332,46 @@ def threads_for(work: int):
 
 
 _BLAS = None
+# A dense factorisation or many-column solve of at least this many floating-point
+# operations runs on two BLAS threads (dense_threads). Measured on this 2-core machine,
+# one thread against two in one run: the dense stability test of the 4096-element mainsail
+# (6241 dofs: A^-1 B 6.3 -> 2.7 s, LU 3.9 -> 2.4 s), its whole stability test 12.4-13.5 s
+# (Woodbury) -> 8.8-9.8 s (dense), the 1024-element one 0.36-0.48 -> 0.29-0.40 s; the
+# 400-element test (0.03 s, 0.1 GFlop) gains a few ms, not worth a thread pool.
+_DENSE_WORK = 1e9
+_DENSE_SERIAL = [0]          # > 0 inside serial_dense()
+
+
+def _controller():
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+        _BLAS = ThreadpoolController()       # scanning the loaded libraries costs ~2 ms: once
+    return _BLAS
+
+
+def dense_threads(flops: float):
+    """Context: the dense algebra inside (one operation of `flops` floating-point
+    operations) on two BLAS threads when it is large (_DENSE_WORK) and the machine has two
+    cores, else on the thread count already set (one_blas_thread). Two, not every core:
+    the thread count decides the rounding, so every machine with two or more cores gets
+    the same bits. Inside serial_dense() nothing changes."""
+    threads = min(2, os.cpu_count() or 1)
+    if flops < _DENSE_WORK or threads < 2 or _DENSE_SERIAL[0]:
+        return contextlib.nullcontext()
+    return _controller().limit(limits=threads, user_api="blas")
+
+
+@contextlib.contextmanager
+def serial_dense():
+    """Context: dense_threads keeps one thread - for runs that are parallel across
+    processes already (a sweep's workers), where a second BLAS thread per process would
+    oversubscribe the cores."""
+    _DENSE_SERIAL[0] += 1
+    try:
+        yield
+    finally:
+        _DENSE_SERIAL[0] -= 1
 
 
 def one_blas_thread():
@@ -341,9 +381,5 @@ def one_blas_thread():
     1024 x 1024 0.12 s with the default threads, 0.05 s with one; the single-precision LU
     of the 2016-element rigid lattice 0.056 s with one, 0.08-0.25 s with two. One thread
     also gives every process - a sweep worker, the FMU worker, a machine with more cores -
-    the same rounding."""
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-        _BLAS = ThreadpoolController()       # scanning the loaded libraries costs ~2 ms: once
-    return _BLAS.limit(limits=1, user_api="blas")
+    the same rounding. The largest operations inside take two threads (dense_threads)."""
+    return _controller().limit(limits=1, user_api="blas")

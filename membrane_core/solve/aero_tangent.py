@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg  # noqa: F401  (sp.linalg.splu, gmres)
 
 from ..aero import vlm
+from ..aero.kernels import dense_threads
 from . import sparse_lu
 from ..structure.loads import pressure_forces, skew
 from ..structure.model import StructuralModel
@@ -219,9 +220,15 @@ class LatticeTangent:
         return self.K @ v - self.D @ scipy.linalg.lu_solve(self.factors, self.B @ v, check_finite=False)
 
     def toarray(self) -> np.ndarray:
+        """J dense (k, k): the m x k solve A^-1 B (on two BLAS threads when large,
+        kernels.dense_threads) in B's own dense copy, then K - D (A^-1 B) formed in place."""
         if self._dense is None:
-            self._dense = self.K.toarray() - self.D @ scipy.linalg.lu_solve(self.factors, self.B.toarray(),
-                                                                           check_finite=False)
+            m, k = self.B.shape
+            with dense_threads(float(m) * m * k):
+                X = scipy.linalg.lu_solve(self.factors, self.B.toarray(), check_finite=False, overwrite_b=True)
+            J = self.K.toarray()
+            J -= self.D @ X
+            self._dense = J
         return self._dense
 
     def __array__(self, dtype=None, copy=None):
@@ -247,7 +254,8 @@ class LatticeTangent:
         lu = sparse_lu.factor(Ks)
         KD = lu.solve(self.D.toarray())                                           # (k, m)
         C = self.aic - self.B @ KD
-        c_lu = scipy.linalg.lu_factor(C, check_finite=False)
+        with dense_threads(2.0 / 3.0 * C.shape[0] ** 3):
+            c_lu = scipy.linalg.lu_factor(C, check_finite=False, overwrite_a=True)
         if not np.all(np.isfinite(c_lu[0])):
             raise RuntimeError("the capacitance matrix is singular")
 

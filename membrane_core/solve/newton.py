@@ -41,6 +41,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..aero.kernels import dense_threads
 from . import sparse_lu
 
 log = logging.getLogger(__name__)
@@ -90,7 +91,7 @@ def _factor(K, shift: float):
             raise _Singular(_null_vector(A))
         return lu.solve
     A = np.asarray(K, float) + shift * np.eye(n)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), dense_threads(2.0 / 3.0 * n**3):
         warnings.simplefilter("ignore", sla.LinAlgWarning)
         lu, piv = sla.lu_factor(A, check_finite=False)
     u = np.abs(np.diag(lu))

@@ -24,6 +24,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..aero.kernels import dense_threads
 from . import sparse_lu
 
 log = logging.getLogger(__name__)
@@ -31,9 +32,13 @@ log = logging.getLogger(__name__)
 NEUTRAL = 1e-10  # eigenvalues with real part below this fraction of mean |diag K| count as zero
 EIGENVALUES = 6  # how many eigenvalues nearest zero are taken
 # a LatticeTangent larger than this is not formed (LatticeTangent.woodbury). Measured on the
-# built-in mainsail, one thread: 3824 dofs dense 3.6 s, Woodbury 4.3 s; 6241 dofs 11.2 s both
-# (the dense way then holds J, A^-1 B and B as dense arrays: 1.7 GB peak)
-WOODBURY_MIN_DOFS = 5000
+# built-in mainsail, one BLAS thread: 3824 dofs dense 3.6 s, Woodbury 4.3 s; 6241 dofs
+# 11.2-12.6 s both. With the dense way's A^-1 B and LU on two threads (kernels.dense_threads;
+# Woodbury's m-column sparse solve gains nothing from them) 6241 dofs take 8.8-9.8 s dense
+# against 12.4-13.5 s Woodbury, in the 4096-element solve from flat 31.8-32.3 s against
+# 35.0-35.2 s, peak memory 1535-1541 MB against 1361-1366 MB (toarray forms J in place).
+# 8000 dofs keeps the dense arrays (J, A^-1 B) near 1 GB.
+WOODBURY_MIN_DOFS = 8000
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,7 +127,8 @@ def _assess(K) -> Stability:
         op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
     else:
         A = np.asarray(K, float) - shift * np.eye(n)
-        lu = sla.lu_factor(A, check_finite=False)
+        with dense_threads(2.0 / 3.0 * n**3):
+            lu = sla.lu_factor(A, check_finite=False, overwrite_a=True)
         d = np.diag(lu[0])
         det_sign = int((-1) ** np.sum(lu[1] != np.arange(n)) * np.prod(np.sign(d)))
         op = spla.LinearOperator((n, n), matvec=lambda b: sla.lu_solve(lu, b, check_finite=False), dtype=float)
