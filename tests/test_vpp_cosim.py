@@ -145,3 +145,14 @@ def test_steady_state_is_physical(steady):
     # the boat accelerated from V0 = 2.5 m/s towards the steady speed, monotonically
     speeds = [row["V"] for row in steady["history"]]
     assert speeds[0] > 2.5 and all(b >= a - 1e-9 for a, b in zip(speeds, speeds[1:]))
+
+
+def test_the_stability_check_can_be_left_out_with_the_same_steady_state(system, steady):
+    # run_vpp --no-stability-check sets the sail FMU's check_stability = false through
+    # libcosim: the same equilibria, so the same steady state
+    path, case, _ = system
+    fast = _load("run_vpp").main(["--system", str(path), "--case", str(case), "--quiet", "--t-max", "200",
+                                  "--no-stability-check"])
+    assert fast["settled"] and fast["steps"] == steady["steps"]
+    assert fast["V"] == pytest.approx(steady["V"], rel=1e-9)
+    assert fast["sail_drive"] == pytest.approx(steady["sail_drive"], rel=1e-9)

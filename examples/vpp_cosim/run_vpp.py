@@ -2,12 +2,15 @@
 
     python examples/vpp_cosim/run_vpp.py [--case CASE] [--system OspSystemStructure.xml]
                                          [--tol 2e-4] [--window 5] [--t-max 300] [--quiet]
+                                         [--no-stability-check]
 
 Builds the FMUs into build/ next to the system structure file when they are missing
 (build.py), loads OspSystemStructure.xml with CosimExecution.from_osp_config_file and steps
 it one base step at a time until the boat speed settles: |V(t) - V(t - window steps)| < tol
 (and the sail equilibrium converged), or t >= t_max. Prints a table of the history and the
-final steady state; main() returns the final values as a dict.
+final steady state; main() returns the final values as a dict. --no-stability-check sets
+the sail FMU's parameter check_stability to false: no stability test of each equilibrium
+(its output `stable` then stays true), a faster run.
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ KNOT = 1852.0 / 3600.0
 
 
 def run(system: str | Path = SYSTEM, case: str = "mainsail", tol: float = 2e-4, window: int = 5,
-        t_max: float = 300.0, quiet: bool = False) -> dict:
+        t_max: float = 300.0, quiet: bool = False, check_stability: bool = True) -> dict:
     """Run the co-simulation described by `system` until the boat speed settles; return the final state."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -57,6 +60,8 @@ def run(system: str | Path = SYSTEM, case: str = "mainsail", tol: float = 2e-4, 
     sail = execution.slave_index_from_instance_name("MembraneWing")
     yref = {v.name.decode(): v.reference for v in execution.slave_variables(yacht)}
     sref = {v.name.decode(): v.reference for v in execution.slave_variables(sail)}
+    if not check_stability and not execution.boolean_initial_value(sail, sref["check_stability"], False):
+        raise RuntimeError(f"libcosim refused check_stability = false: {get_last_error_message()}")
 
     def sample() -> dict:
         y = dict(zip(YACHT_OUT, observer.last_real_values(yacht, [yref[n] for n in YACHT_OUT])))
@@ -118,8 +123,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--window", type=int, default=5, help="window in steps for the settling test")
     ap.add_argument("--t-max", type=float, default=300.0, help="longest simulated time [s]")
     ap.add_argument("--quiet", action="store_true", help="print nothing")
+    ap.add_argument("--no-stability-check", action="store_true",
+                    help="skip the sail's stability test of each equilibrium (FMU parameter check_stability)")
     args = ap.parse_args(argv)
-    return run(args.system, case=args.case, tol=args.tol, window=args.window, t_max=args.t_max, quiet=args.quiet)
+    return run(args.system, case=args.case, tol=args.tol, window=args.window, t_max=args.t_max, quiet=args.quiet,
+               check_stability=not args.no_stability_check)
 
 
 if __name__ == "__main__":
