@@ -77,7 +77,6 @@ def solve_point(case: str | CaseText, overrides: Sequence[str], keys: Sequence[s
     from threadpoolctl import threadpool_limits
 
     from .aero.kernels import serial_dense
-
     from .analysis import solve
 
     warm = () if point.start or prev is None else tuple(prev[2] or ())

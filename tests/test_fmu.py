@@ -202,6 +202,24 @@ def test_two_instances_are_independent(fmu_path, tmp_path):
         s.freeInstance()
 
 
+def test_check_stability_false_is_taken_and_gives_the_same_outputs(fmu_path, tmp_path):
+    # the parameter set before initialisation reaches the solver worker and reads back;
+    # leaving the stability test out changes no output (stable stays true)
+    path, _ = fmu_path
+    runs = {}
+    for check in (True, False):
+        slave, vr, md = open_slave(path, tmp_path, f"check_{check}", start={"check_stability": check})
+        assert slave.getBoolean([vr["check_stability"]])[0] == check
+        for t, awa in enumerate((36.0, 34.0)):
+            slave.setReal([vr["AWA"]], [awa])
+            slave.doStep(float(t), 1.0)
+        assert slave.getBoolean([vr["converged"]])[0] and slave.getBoolean([vr["stable"]])[0]
+        runs[check] = outputs(slave, vr, md)
+        slave.terminate()
+        slave.freeInstance()
+    assert runs[False] == runs[True]
+
+
 @pytest.mark.parametrize("name, value", [("AWS", float("nan")), ("AWS", -2.0), ("AWA", 360.0), ("AWA", 1e9),
                                          ("AWA", -180.5), ("heel", 89.5), ("heel", 90.0), ("heel", -90.0),
                                          ("heel", float("nan"))])
