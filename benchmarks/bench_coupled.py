@@ -143,7 +143,8 @@ def main() -> None:
     if args.worker:
         print(json.dumps(worker(args.worker[0], int(args.worker[1]), args.worker[2:])))
         return
-    plan = [("mainsail", 16), ("mainsail", 20), ("mainsail", 32), ("triangular-sail", 32)]
+    # 40 divisions: the built-in mainsail's own mesh (1600 elements, the FMU's default)
+    plan = [("mainsail", 16), ("mainsail", 20), ("mainsail", 32), ("mainsail", 40), ("triangular-sail", 32)]
     if not args.quick:
         plan.append(("mainsail", 64))
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
@@ -178,7 +179,7 @@ def main() -> None:
             print(f"{'':>15} ratio old/new: from flat {old['flat_s'] / new['flat_s']:.2f}x, +1 deg "
                   f"{old['up_s'] / new['up_s']:.2f}x, -1 deg {old['down_s'] / new['down_s']:.2f}x; "
                   f"force difference {rel:.1e} of the force", flush=True)
-    sizes = sorted({n for name, n, label in rows if name == "mainsail" and label == "new" and n != 20})
+    sizes = sorted({n for name, n, label in rows if name == "mainsail" and label == "new" and n not in (20, 40)})
     if len(sizes) >= 2:
         e = np.array([rows[("mainsail", n, "new")]["elements"] for n in sizes], float)
         t = np.array([rows[("mainsail", n, "new")]["flat_s"] for n in sizes])
