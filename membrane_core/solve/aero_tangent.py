@@ -219,15 +219,21 @@ class LatticeTangent:
     def matvec(self, v: np.ndarray) -> np.ndarray:
         return self.K @ v - self.D @ scipy.linalg.lu_solve(self.factors, self.B @ v, check_finite=False)
 
+    DENSE_BLOCK = 512   # columns of D (A^-1 B) formed at a time in toarray
+
     def toarray(self) -> np.ndarray:
-        """J dense (k, k): the m x k solve A^-1 B (on two BLAS threads when large,
-        kernels.dense_threads) in B's own dense copy, then K - D (A^-1 B) formed in place."""
+        """J dense (k, k), Fortran-ordered (the order LAPACK factors in): the m x k solve
+        A^-1 B (on two BLAS threads when large, kernels.dense_threads) in B's own dense copy,
+        then K - D (A^-1 B) formed in place, DENSE_BLOCK columns at a time, so that besides
+        J and A^-1 B no further k x k array is held."""
         if self._dense is None:
             m, k = self.B.shape
             with dense_threads(float(m) * m * k):
-                X = scipy.linalg.lu_solve(self.factors, self.B.toarray(), check_finite=False, overwrite_b=True)
-            J = self.K.toarray()
-            J -= self.D @ X
+                X = scipy.linalg.lu_solve(self.factors, self.B.toarray(order="F"), check_finite=False,
+                                          overwrite_b=True)
+            J = self.K.toarray(order="F")
+            for c in range(0, k, self.DENSE_BLOCK):
+                J[:, c:c + self.DENSE_BLOCK] -= self.D @ X[:, c:c + self.DENSE_BLOCK]
             self._dense = J
         return self._dense
 

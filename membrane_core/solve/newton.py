@@ -90,7 +90,9 @@ def _factor(K, shift: float):
         if u.size and u.min() < _PIVOT_TOL * u.max():
             raise _Singular(_null_vector(A))
         return lu.solve
-    A = np.asarray(K, float) + shift * np.eye(n)
+    A = np.array(K, dtype=float, order="F", copy=True)
+    if shift:
+        A[np.diag_indices(n)] += shift
     with warnings.catch_warnings(), dense_threads(2.0 / 3.0 * n**3):
         warnings.simplefilter("ignore", sla.LinAlgWarning)
         lu, piv = sla.lu_factor(A, check_finite=False)

@@ -36,8 +36,11 @@ EIGENVALUES = 6  # how many eigenvalues nearest zero are taken
 # 11.2-12.6 s both. With the dense way's A^-1 B and LU on two threads (kernels.dense_threads;
 # Woodbury's m-column sparse solve gains nothing from them) 6241 dofs take 8.8-9.8 s dense
 # against 12.4-13.5 s Woodbury, in the 4096-element solve from flat 31.8-32.3 s against
-# 35.0-35.2 s, peak memory 1535-1541 MB against 1361-1366 MB (toarray forms J in place).
-# 8000 dofs keeps the dense arrays (J, A^-1 B) near 1 GB.
+# 35.0-35.2 s, peak memory 1535-1541 MB against 1361-1366 MB. With J formed in place in
+# Fortran order and factored in place (no identity, no k x k temporaries) the dense test
+# takes 5.7-5.9 s and the solve from flat 23.0-23.1 s at 1185-1187 MB peak (7.7-8.1 s,
+# 24.6-26.3 s, 1538-1541 MB before, alternated runs). 8000 dofs keeps the dense arrays
+# (J, A^-1 B) near 1 GB.
 WOODBURY_MIN_DOFS = 8000
 
 
@@ -126,7 +129,10 @@ def _assess(K) -> Stability:
         det_sign = _det_sign_sparse(lu.lu)
         op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
     else:
-        A = np.asarray(K, float) - shift * np.eye(n)
+        # K - shift I as one Fortran-ordered copy, which LAPACK factors in place (an identity
+        # and a C-ordered difference were two more n x n arrays: 0.6 GB at 6241 dofs)
+        A = np.array(K, dtype=float, order="F", copy=True)
+        A[np.diag_indices(n)] -= shift
         with dense_threads(2.0 / 3.0 * n**3):
             lu = sla.lu_factor(A, check_finite=False, overwrite_a=True)
         d = np.diag(lu[0])
