@@ -223,6 +223,43 @@ def test_krylov_steps_give_the_dense_newton_solution(monkeypatch):
     np.testing.assert_allclose(fast.aero.force, dense.aero.force, rtol=1e-7)
 
 
+def test_inexact_newton_forcing_cuts_krylov_iterations_not_the_answer(monkeypatch):
+    # LatticeTangent.forcing: the Krylov tolerance follows the nonlinear residual
+    # (FORCING_FACTOR ||r|| / f_ref, between KRYLOV_RTOL and FORCING_MAX); newton() sets it
+    # before each step. Against KRYLOV_RTOL throughout: fewer Krylov iterations, the same
+    # Newton iterations and equilibrium
+    import scipy.sparse as sp
+
+    from membrane_core.solve import coupled
+    LT = coupled.LatticeTangent
+    t = LT(sp.identity(3, format="csr"), sp.csr_matrix((3, 1)), sp.csr_matrix((1, 3)), None)
+    for relative, want in ((1.0, LT.FORCING_MAX), (1e-12, LT.KRYLOV_RTOL), (float("nan"), LT.KRYLOV_RTOL),
+                           (1e-6, LT.FORCING_FACTOR * 1e-6)):
+        t.forcing(relative)
+        assert t.rtol == pytest.approx(want, rel=1e-12)
+    model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]"]))
+    counts = []
+    real = LT._krylov
+
+    def counted(self, lu, b, shift=0.0):
+        before = self.krylov_iterations
+        x = real(self, lu, b, shift)
+        counts[-1] += self.krylov_iterations - before
+        return x
+    monkeypatch.setattr(LT, "_krylov", counted)
+    results = []
+    for forcing_max in (LT.FORCING_MAX, LT.KRYLOV_RTOL):
+        monkeypatch.setattr(LT, "FORCING_MAX", forcing_max)
+        counts.append(0)
+        with analysis.one_blas_thread():
+            results.append(coupled.solve_coupled(model))
+    forced, exact = results
+    assert forced.converged and exact.converged and forced.iterations == exact.iterations
+    assert counts[0] < 0.75 * counts[1], counts
+    assert np.abs(forced.structure.positions - exact.structure.positions).max() < 1e-6 * 4.35
+    np.testing.assert_allclose(forced.aero.force, exact.aero.force, rtol=1e-8)
+
+
 def test_lattice_tangent_krylov_solve_matches_its_dense_matrix():
     from membrane_core.solve import coupled
     case = load_case("mainsail", ["mesh.divisions=[8]"])

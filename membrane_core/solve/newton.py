@@ -176,6 +176,8 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             part = getattr(K, "sparse_part", K)
             diag = np.abs(part.diagonal()) if sp.issparse(part) else np.abs(np.diag(part))
             shift = c * float(diag.mean())
+        if hasattr(K, "forcing"):       # an iterative tangent solve: its tolerance (inexact Newton)
+            K.forcing(norm / f_ref)
         try:
             # a tangent kept in parts (coupled.LatticeTangent) factors itself
             solve = K.factor(shift) if hasattr(K, "factor") else _factor(K, shift)
