@@ -313,8 +313,7 @@ def solve(case: Case, *, rigid: bool = False, x0: np.ndarray | None = None,
                                                      wake0)
         out = replace(out, iterations=total)
     else:
-        out, model, mesh = solve_coupled_case(case, x0, warm_iterations=warm_iterations,
-                                              **({} if predicted is None else {"predicted": predicted}))
+        out, model, mesh = solve_coupled_case(case, x0, warm_iterations=warm_iterations, predicted=predicted)
     sr = out.structure
     ed = float(np.mean(model.structure.material.Ed)) if hasattr(model.structure.material, "Ed") else None
     area, chord = reference_values(case, mesh)

@@ -225,7 +225,7 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
                 raise StepBudgetExceeded(f"the step's budget of max_iterations = {max_iterations} Newton "
                                          "iterations is used up")
             case = replace(case, solver=replace(case.solver, max_iterations=min(case.solver.max_iterations, left)))
-        res = solve(case, x0=x, wake0=wake, **({} if predicted is None else {"predicted": predicted}))
+        res = solve(case, x0=x, wake0=wake, predicted=predicted)
         spent += res.iterations
         if res.converged:
             wake = res.fields.get("wake")

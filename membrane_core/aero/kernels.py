@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg
 
 
 def _seed_from_shipped(cache: Path, shipped: Path) -> None:
@@ -360,6 +361,13 @@ def dense_threads(flops: float):
     if flops < _DENSE_WORK or threads < 2 or _DENSE_SERIAL[0]:
         return contextlib.nullcontext()
     return _controller().limit(limits=threads, user_api="blas")
+
+
+def lu_factor(a: np.ndarray, *, overwrite_a: bool = False) -> tuple:
+    """scipy.linalg.lu_factor of the square a (no finiteness check), on two BLAS threads
+    when it is large (dense_threads with the LU's 2/3 n^3 flops)."""
+    with dense_threads(2.0 / 3.0 * a.shape[0] ** 3):
+        return scipy.linalg.lu_factor(a, overwrite_a=overwrite_a, check_finite=False)
 
 
 @contextlib.contextmanager

@@ -509,8 +509,7 @@ def factor(aic: np.ndarray, *, overwrite: bool = False):
     norm1 = _checked_norm(aic, "1")
     with warnings.catch_warnings():     # an exactly singular matrix is reported below, as a MeshError
         warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-        with kernels.dense_threads(2.0 / 3.0 * aic.shape[0] ** 3):
-            lu, piv = scipy.linalg.lu_factor(aic, overwrite_a=overwrite, check_finite=False)
+        lu, piv = kernels.lu_factor(aic, overwrite_a=overwrite)
     # the condition estimate (dgecon, a few triangular solves: ~10 % of the LU at 2000
     # unknowns) only when a pivot is small: on influence matrices the pivot ratio has been
     # within a factor 100 of the reciprocal condition (coincident plates: 2e-17 / 2e-19,

@@ -16,7 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg  # noqa: F401  (sp.linalg.splu, gmres)
 
 from ..aero import vlm
-from ..aero.kernels import dense_threads
+from ..aero.kernels import dense_threads, lu_factor
 from . import sparse_lu
 from ..structure.loads import pressure_forces, skew
 from ..structure.model import StructuralModel
@@ -280,8 +280,7 @@ class LatticeTangent:
         lu = sparse_lu.factor(Ks)
         KD = lu.solve(self.D.toarray())                                           # (k, m)
         C = self.aic - self.B @ KD
-        with dense_threads(2.0 / 3.0 * C.shape[0] ** 3):
-            c_lu = scipy.linalg.lu_factor(C, check_finite=False, overwrite_a=True)
+        c_lu = lu_factor(C, overwrite_a=True)
         if not np.all(np.isfinite(c_lu[0])):
             raise RuntimeError("the capacitance matrix is singular")
 

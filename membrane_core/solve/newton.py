@@ -41,7 +41,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..aero.kernels import dense_threads
+from ..aero.kernels import lu_factor
 from . import sparse_lu
 
 log = logging.getLogger(__name__)
@@ -93,9 +93,9 @@ def _factor(K, shift: float):
     A = np.array(K, dtype=float, order="F", copy=True)
     if shift:
         A[np.diag_indices(n)] += shift
-    with warnings.catch_warnings(), dense_threads(2.0 / 3.0 * n**3):
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", sla.LinAlgWarning)
-        lu, piv = sla.lu_factor(A, check_finite=False)
+        lu, piv = lu_factor(A)
     u = np.abs(np.diag(lu))
     if not np.all(np.isfinite(u)) or u.min() < _PIVOT_TOL * u.max():
         raise _Singular(_null_vector(A))

@@ -34,8 +34,9 @@ class TangentLU:
     def solve(self, b: np.ndarray) -> np.ndarray:
         if self.p is None:
             return self.lu.solve(b)
-        x = np.empty_like(np.asarray(b, float))
-        x[self.p] = self.lu.solve(np.asarray(b, float)[self.p])
+        b = np.asarray(b, float)
+        x = np.empty_like(b)
+        x[self.p] = self.lu.solve(b[self.p])
         return x
 
 

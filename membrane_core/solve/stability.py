@@ -24,7 +24,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..aero.kernels import dense_threads
+from ..aero.kernels import lu_factor
 from . import sparse_lu
 
 log = logging.getLogger(__name__)
@@ -133,8 +133,7 @@ def _assess(K) -> Stability:
         # and a C-ordered difference were two more n x n arrays: 0.6 GB at 6241 dofs)
         A = np.array(K, dtype=float, order="F", copy=True)
         A[np.diag_indices(n)] -= shift
-        with dense_threads(2.0 / 3.0 * n**3):
-            lu = sla.lu_factor(A, check_finite=False, overwrite_a=True)
+        lu = lu_factor(A, overwrite_a=True)
         d = np.diag(lu[0])
         det_sign = int((-1) ** np.sum(lu[1] != np.arange(n)) * np.prod(np.sign(d)))
         op = spla.LinearOperator((n, n), matvec=lambda b: sla.lu_solve(lu, b, check_finite=False), dtype=float)
