@@ -95,10 +95,10 @@ def _factor(K, shift: float):
         A[np.diag_indices(n)] += shift
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", sla.LinAlgWarning)
-        lu, piv = lu_factor(A)
+        lu, piv = lu_factor(A, overwrite_a=True)     # A is this function's own copy: no second one
     u = np.abs(np.diag(lu))
     if not np.all(np.isfinite(u)) or u.min() < _PIVOT_TOL * u.max():
-        raise _Singular(_null_vector(A))
+        raise _Singular(_null_vector(np.asarray(K, float) + shift * np.eye(n)))
     return lambda b: sla.lu_solve((lu, piv), b, check_finite=False)
 
 
