@@ -3,17 +3,15 @@ sequences with a known answer, and the table it regenerates from the study's log
 (docs/convergence.md)."""
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from example_modules import example
 
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("sail_convergence", ROOT / "examples" / "sail_convergence.py")
-study = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(study)
+study = example("sail_convergence.py")
 
 
 @pytest.mark.parametrize("p", [0.5, 1.0, 1.5])
@@ -76,9 +74,7 @@ def test_the_built_in_triangular_sail_lift_slope_at_its_default_mesh_is_avls():
 def test_the_leech_hook_experiment_shows_bending_and_the_sliding_line_calm_the_drift():
     # examples/leech_hook.py, frozen pressure of the 64-element coupled solve, 64 and 256
     # elements (measured: the former case's rigid-lattice drive +4.3 %, the built-in +1.6 %)
-    spec_h = importlib.util.spec_from_file_location("leech_hook", ROOT / "examples" / "leech_hook.py")
-    hook = importlib.util.module_from_spec(spec_h)
-    spec_h.loader.exec_module(hook)
+    hook = example("leech_hook.py")
     rise = {}
     for label, ov in (("former", ["material.bending=0", "cable.0.sliding=false"]), ("built-in", [])):
         pressure = hook.frozen_pressure(8, ov)

@@ -151,3 +151,84 @@ def test_follower_stability_test_reuses_the_lattice_factors(monkeypatch):
     exact = _assess(K)
     assert warm.structure.stable == exact.stable
     assert warm.structure.smallest_eigenvalue == pytest.approx(exact.smallest_real, rel=1e-9)
+
+
+def _counted_cubic(formed):
+    """r = [a^3 + a - 2, b - a^2] (root (1, 1)) with a lazy tangent that counts its formations."""
+    def fun(q):
+        a, b = q
+
+        def tangent():
+            formed.append(1)
+            return np.array([[3.0 * a * a + 1.0, 0.0], [-2.0 * a, 1.0]])
+        return np.array([a**3 + a - 2.0, b - a * a]), tangent, 1.0
+    return fun
+
+
+def test_newton_tail_reuses_the_last_factorisation_and_keeps_the_answer():
+    # chord_below: once a step has cut the residual a hundredfold within chord_below of the
+    # reference, the next steps reuse the last tangent's factorisation (no tangent formed)
+    # while they too contract a hundredfold; the convergence test stays on the true residual
+    fresh, chord = [], []
+    a = newton(_counted_cubic(fresh), np.array([2.0, 0.0]), tol=1e-12, merit="correction")
+    b = newton(_counted_cubic(chord), np.array([2.0, 0.0]), tol=1e-12, merit="correction", chord_below=1e-4)
+    assert a.converged and b.converged
+    np.testing.assert_allclose(b.q, [1.0, 1.0], atol=1e-12)
+    assert len(fresh) == a.iterations == 6                 # a tangent per step
+    assert len(chord) == 4 < b.iterations                  # the steps from 7.2e-5 on are chord steps
+    assert b.residual_history[-1] <= 1e-12
+
+
+def test_newton_chord_step_that_fails_its_line_search_falls_back_to_a_fresh_tangent(monkeypatch):
+    # a reused factorisation whose direction no longer descends: the step is rejected and the
+    # same iterate gets its own tangent; Newton converges as without the chord
+    from membrane_core.solve import newton as newton_module
+    monkeypatch.setattr(newton_module, "CHORD_CONTRACTION", 10.0)    # a chord from the second step on
+    formed, uses = [], []
+    base = _counted_cubic(formed)
+
+    class Tangent:
+        def __init__(self, K):
+            self.K = K
+
+        def factor(self, shift):
+            own = []
+
+            def solve(b):       # right for its own step, an ascent direction when reused
+                own.append(1)
+                uses.append(1)
+                x = np.linalg.solve(self.K, b)
+                return x if len(own) == 1 else -x
+            return solve
+
+    def fun(q):
+        r, tangent, ref = base(q)
+        return r, (lambda: Tangent(tangent())), ref
+    res = newton(fun, np.array([2.0, 0.0]), tol=1e-12, merit="residual", chord_below=1e9)
+    assert res.converged
+    np.testing.assert_allclose(res.q, [1.0, 1.0], atol=1e-12)
+    assert len(formed) == res.iterations and len(uses) > len(formed)   # every chord tried was refused
+
+
+def test_chord_tail_of_a_warm_coupled_step_gives_the_fresh_tangent_answer(monkeypatch):
+    # the coupled solve's tail (coupled.CHORD_TAIL): a warm +1 deg step of the mainsail takes
+    # its last step with the tangent of the step before; against fresh tangents throughout:
+    # one factorisation fewer, the same iterations and equilibrium to the tolerance
+    opts = ["mesh.divisions=[8]", "solver.stability=false"]
+    flat = analysis.solve_coupled_case(load_case("mainsail", opts))[0]
+    model, _ = analysis.build_aeroelastic(load_case("mainsail", opts + ["flow.awa_deg=36"]))
+    factored = []
+    real = coupled.LatticeTangent.factor
+    monkeypatch.setattr(coupled.LatticeTangent, "factor", lambda self, shift: factored.append(1) or real(self, shift))
+    results, counts = [], []
+    for tail in (coupled.CHORD_TAIL, 0.0):
+        monkeypatch.setattr(coupled, "CHORD_TAIL", tail)
+        factored.clear()
+        results.append(_solve(model, flat.structure.positions))
+        counts.append(len(factored))
+    chord, fresh = results
+    assert chord.converged and fresh.converged and chord.iterations == fresh.iterations
+    assert counts[0] == counts[1] - 1, counts
+    assert chord.residual_history[-1] <= model.structure.tolerance
+    assert np.abs(chord.structure.positions - fresh.structure.positions).max() < 1e-6 * 4.35
+    np.testing.assert_allclose(chord.aero.force, fresh.aero.force, rtol=1e-8)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from example_modules import example
 
 fmpy = pytest.importorskip("fmpy")
 
@@ -509,10 +510,6 @@ def test_cross_check_reference_rows_are_the_direct_solves_at_the_right_inputs():
 
 def test_quick_start_summary_script(tmp_path):
     # README quick start, the last part: the summary table and the PNG of an fmpy result
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("fmu_summary", Path(__file__).parents[1] / "examples" / "fmu_summary.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = example("fmu_summary.py")
     out = mod.main([str(Path(__file__).parents[1] / "fmu_src" / "MembraneWing_ref.csv"), "--plot", str(tmp_path / "p.png")])
     assert out["rows"] == 11 and (tmp_path / "p.png").stat().st_size > 10_000

@@ -2,12 +2,12 @@
 built for real, validated, simulated with fmpy and run in libcosim (libcosimpy)."""
 from __future__ import annotations
 
-import importlib.util
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from example_modules import example
 
 fmpy = pytest.importorskip("fmpy")
 
@@ -75,13 +75,6 @@ def test_fmpy_run_matches_direct_solves_and_mirrors_port_tack(fmu):
         assert r[k][3] == pytest.approx(-r[k][0], rel=1e-6), k
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"vpp_cosim_{name}", ROOT / "examples" / "vpp_cosim" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_libcosim_runs_the_sloop(fmu, tmp_path):
     pytest.importorskip("libcosimpy")
     pytest.importorskip("pythonfmu")
@@ -89,7 +82,7 @@ def test_libcosim_runs_the_sloop(fmu, tmp_path):
     shutil.copy2(ROOT / "examples" / "vpp_cosim" / "OspSystemStructure.xml", tmp_path / "OspSystemStructure.xml")
     (tmp_path / "build").mkdir()
     shutil.copy2(path, tmp_path / "build" / "MembraneWing.fmu")
-    final = _load("run_vpp").main(["--system", str(tmp_path / "OspSystemStructure.xml"), "--case", str(case_file),
+    final = example("vpp_cosim/run_vpp.py").main(["--system", str(tmp_path / "OspSystemStructure.xml"), "--case", str(case_file),
                                    "--quiet", "--t-max", "4"])
     rows = final["history"]
     assert len(rows) == 4 and all(row["converged"] for row in rows)
@@ -124,7 +117,7 @@ def test_vpp_with_the_sloop_settles_with_forces_in_balance(tmp_path):
     pytest.importorskip("libcosimpy")
     pytest.importorskip("pythonfmu")
     shutil.copy2(ROOT / "examples" / "vpp_cosim" / "OspSystemStructure.xml", tmp_path / "OspSystemStructure.xml")
-    final = _load("run_vpp").main(["--system", str(tmp_path / "OspSystemStructure.xml"), "--case", "sloop",
+    final = example("vpp_cosim/run_vpp.py").main(["--system", str(tmp_path / "OspSystemStructure.xml"), "--case", "sloop",
                                    "--quiet", "--t-max", "200"])
     assert final["settled"]
     assert final["sail_drive"] == pytest.approx(final["resistance"], rel=0.01)

@@ -1,12 +1,12 @@
 """examples/vpp_cosim: YachtModel.fmu + MembraneWing.fmu co-simulated in libcosim (libcosimpy), for real."""
 from __future__ import annotations
 
-import importlib.util
 import math
 import shutil
 from pathlib import Path
 
 import pytest
+from example_modules import example
 
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
@@ -23,13 +23,6 @@ MAINSAIL = (Path(__file__).parents[1] / "membrane_core" / "cases" / "mainsail.to
 SMALL = MAINSAIL.replace("divisions = [40]", "divisions = [6]")
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"vpp_cosim_{name}", EXAMPLE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def system(tmp_path_factory):
     """A copy of OspSystemStructure.xml with its build/ folder (small sail mesh) in a temporary folder."""
@@ -37,14 +30,14 @@ def system(tmp_path_factory):
     case = d / "mainsail-small.toml"
     case.write_text(SMALL)
     shutil.copy2(EXAMPLE / "OspSystemStructure.xml", d / "OspSystemStructure.xml")
-    fmus = _load("build").build_all(d / "build", case=str(case))
+    fmus = example("vpp_cosim/build.py").build_all(d / "build", case=str(case))
     return d / "OspSystemStructure.xml", case, fmus
 
 
 @pytest.fixture(scope="module")
 def steady(system):
     path, case, _ = system
-    return _load("run_vpp").main(["--system", str(path), "--case", str(case), "--quiet", "--t-max", "200"])
+    return example("vpp_cosim/run_vpp.py").main(["--system", str(path), "--case", str(case), "--quiet", "--t-max", "200"])
 
 
 def test_yacht_model_apparent_wind(system):
@@ -151,7 +144,7 @@ def test_the_stability_check_can_be_left_out_with_the_same_steady_state(system, 
     # run_vpp --no-stability-check sets the sail FMU's check_stability = false through
     # libcosim: the same equilibria, so the same steady state
     path, case, _ = system
-    fast = _load("run_vpp").main(["--system", str(path), "--case", str(case), "--quiet", "--t-max", "200",
+    fast = example("vpp_cosim/run_vpp.py").main(["--system", str(path), "--case", str(case), "--quiet", "--t-max", "200",
                                   "--no-stability-check"])
     assert fast["settled"] and fast["steps"] == steady["steps"]
     assert fast["V"] == pytest.approx(steady["V"], rel=1e-9)

@@ -21,7 +21,8 @@ Starts (solve_coupled): a warm shape, a tensioned-membrane guess, then continuat
 aerodynamic load and prescribed displacements ramp with a load factor lambda (dynamic
 pressure lambda q); a failed step is halved. Starts far from equilibrium run the
 frozen-lattice outer iterations of lagged.py; Newton's line search is the natural
-monotonicity test (newton.py).
+monotonicity test (newton.py), and its last step reuses the factorisation it has
+(CHORD_TAIL).
 
 Lattice solves (aero_solution): within `geometry_tolerance` of the shape the cached LU
 was built for (default 1e-3 of the tolerance times the reference chord) the factors are
@@ -55,6 +56,8 @@ log = logging.getLogger(__name__)
 LAGGED_OUTER = 12  # frozen-lattice outer iterations (true lattice solves) of a start at the full load
 PREDICTED_BUDGET = 8  # Newton iterations of a predicted start (a co-simulation step takes 2-4 from it)
 FOLD_BUDGET = 20  # Newton iterations per ramp step once the smallest eigenvalue is falling
+CHORD_TAIL = 100.0  # within this factor of the tolerance, after a quadratic step, Newton's last
+#                     step reuses the tangent and factorisation it has (newton chord_below)
 
 
 @dataclass(frozen=True, eq=False)
@@ -426,7 +429,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
         if res is None:
             res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance, max_iter=max_iter,
                          line_search=st.line_search, regularization=regularization, mode_namer=namer,
-                         merit=merit)
+                         merit=merit, chord_below=CHORD_TAIL * st.tolerance)
             iterations += res.iterations
             history.extend(res.residual_history if not history else res.residual_history[1:])
         if res.converged:

@@ -50,6 +50,7 @@ _PIVOT_TOL = 1e-12  # |U_ii| below this fraction of max |U_ii|: the tangent is s
 _PTC_GROWTH = 10.0  # a pseudo-transient step may raise ||r|| up to this factor
 _PTC_DECAY = 0.5  # regularisation factor multiplier per accepted step (times the residual ratio)
 _NEWTON_PHASE = 1e-9  # below this factor the shift is negligible: plain Newton with line search
+CHORD_CONTRACTION = 1e-2  # chord_below: the last step must have cut the residual this much (the tail)
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +134,8 @@ def _evaluate(fun, q):
 def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8, max_iter: int = 50,
            line_search: bool = True, regularization: float = 0.0,
            mode_namer: Callable[[np.ndarray], str] | None = None,
-           armijo: float = 1e-4, min_step: float = 1.0 / 256, merit: str = "residual") -> NewtonResult:
+           armijo: float = 1e-4, min_step: float = 1.0 / 256, merit: str = "residual",
+           chord_below: float = 0.0) -> NewtonResult:
     """Solve r(q) = 0.
 
     residual_and_tangent(q) -> (r (ndof,), K (ndof, ndof) sparse or dense[, f_ref float]).
@@ -142,6 +144,11 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     Newton). line_search: backtracking (halving down to min_step) on the merit: "residual"
     (Armijo on ||r||^2) or "correction" (natural monotonicity, module docstring).
     mode_namer(v) -> str names a null vector of a singular K (e.g. "translation along z").
+    chord_below: in the tail, once the relative residual is at most this and the last step
+    contracted it at least CHORD_CONTRACTION-fold, the next step reuses the last tangent and
+    its factorisation (a chord step: no tangent formed, no LU) instead of forming a new one;
+    a chord step that contracts less returns to fresh tangents. 0 (default): every step
+    forms its tangent. The convergence test stays on the true residual.
     Never raises for non-convergence: returns a NewtonResult whose reason says why.
     """
     q = np.array(q0, float)
@@ -153,6 +160,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     history = [norm / f_ref]
     c = float(regularization)
     it = 0
+    solve, K_used, chord_ok = None, None, True     # the last factorisation and its tangent
 
     def result(ok: bool, reason: str) -> NewtonResult:
         return NewtonResult(q=q, converged=ok, status="converged" if ok else "not_converged", reason=reason,
@@ -168,19 +176,27 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             return result(False, f"not converged in {max_iter} iterations: relative force residual "
                                  f"{norm / f_ref:.2e} > tolerance {tol:g}")
         it += 1
-        if callable(K):  # a lazy tangent: formed only when a step needs it
-            K = K()
+        chord = (chord_ok and solve is not None and c == 0.0 and norm <= chord_below * f_ref
+                 and len(history) >= 2 and history[-1] <= CHORD_CONTRACTION * history[-2])
+        if chord:           # the tail: the last tangent and its factorisation serve this step too
+            K_step = K_used
+        else:
+            if callable(K):  # a lazy tangent: formed only when a step needs it
+                K = K()
+            K_step, solve = K, None
         shift = 0.0
         if c > 0:
             # a tangent kept in parts (coupled.LatticeTangent) gives its sparse part's diagonal
-            part = getattr(K, "sparse_part", K)
+            part = getattr(K_step, "sparse_part", K_step)
             diag = np.abs(part.diagonal()) if sp.issparse(part) else np.abs(np.diag(part))
             shift = c * float(diag.mean())
-        if hasattr(K, "forcing"):       # an iterative tangent solve: its tolerance (inexact Newton)
-            K.forcing(norm / f_ref)
+        if hasattr(K_step, "forcing"):       # an iterative tangent solve: its tolerance (inexact Newton)
+            K_step.forcing(norm / f_ref)
         try:
             # a tangent kept in parts (coupled.LatticeTangent) factors itself
-            solve = K.factor(shift) if hasattr(K, "factor") else _factor(K, shift)
+            if solve is None:
+                solve = K_step.factor(shift) if hasattr(K_step, "factor") else _factor(K_step, shift)
+                K_used = K_step
         except _Singular as exc:
             if c > 0 and c < 1e6:
                 c *= 10.0
@@ -222,6 +238,10 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             alpha *= 0.5
             if alpha < min_step:
                 break
+        if not accepted and chord:
+            chord_ok = False       # the old tangent no longer serves: a fresh one, from the same iterate
+            it -= 1
+            continue
         if not accepted:
             if c > 0 and c < 1e6:
                 c = max(10.0 * c, _NEWTON_PHASE * 10.0)
