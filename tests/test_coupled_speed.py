@@ -41,7 +41,7 @@ def test_frozen_lattice_iterations_give_the_plain_newton_equilibrium():
     assert np.abs(fast.structure.positions - plain.structure.positions).max() < 1e-6 * chord
     f, g = fast.aero.force, plain.aero.force
     assert np.abs(f - g).max() < 1e-7 * np.linalg.norm(g)
-    assert fast.influence_builds < 0.5 * plain.influence_builds
+    assert fast.lattice_solves < 0.5 * plain.lattice_solves      # 7 against 21 (both make 3 LUs)
     assert fast.residual_history[-1] <= model.structure.tolerance      # the true residual
 
 
@@ -232,3 +232,31 @@ def test_chord_tail_of_a_warm_coupled_step_gives_the_fresh_tangent_answer(monkey
     assert chord.residual_history[-1] <= model.structure.tolerance
     assert np.abs(chord.structure.positions - fresh.structure.positions).max() < 1e-6 * 4.35
     np.testing.assert_allclose(chord.aero.force, fresh.aero.force, rtol=1e-8)
+
+
+@pytest.mark.parametrize("rate, along, refined", [(0.03, 0.05, True), (0.3, 0.01, False)])
+def test_refinement_with_a_nearby_lu_reaches_round_off_or_gives_way_to_a_new_lu(rate, along, refined):
+    # coupled.lattice_strengths: the LU of a nearby influence matrix A as the preconditioner
+    # of iterative refinement on A + E. With E = rate A u u^T (|u| = 1) each step cuts the
+    # error by exactly `rate`; the right-hand side's small component along u keeps the first
+    # residual below REFINE_FIRST. At 0.03 per step (the 4096-element mainsail's tail: 1.7e-3
+    # -> 1.9e-5 -> 2.6e-7 ...) it refines to REFINE_RTOL; at 0.3 per step, slower than
+    # REFINE_RATE, it returns None (a new LU is made)
+    import scipy.linalg
+    rng = np.random.default_rng(3)
+    m = 300
+    A = np.eye(m) + rng.standard_normal((m, m)) / (4.0 * np.sqrt(m))
+    u = rng.standard_normal(m)
+    u /= np.linalg.norm(u)
+    E = rate * (A @ u)[:, None] * u[None, :]
+    y = rng.standard_normal(m)
+    y += (along * np.linalg.norm(y) - u @ y) * u                # A^-1 b: this fraction along u
+    b = A @ y
+    first = np.linalg.norm(E @ y) / np.linalg.norm(b)
+    assert first < coupled.REFINE_FIRST
+    gamma = coupled.lattice_strengths(A + E, scipy.linalg.lu_factor(A), b)
+    if refined:
+        assert gamma is not None
+        assert np.linalg.norm((A + E) @ gamma - b) <= coupled.REFINE_RTOL * np.linalg.norm(b)
+    else:
+        assert gamma is None

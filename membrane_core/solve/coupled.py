@@ -148,17 +148,18 @@ def exact_factors(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache
 
 
 REFINE_RTOL = 1e-13      # iterative refinement: relative residual of A gamma = b reached
-REFINE_STEPS = 6
+REFINE_STEPS = 12        # at most; a step costs O(m^2) against the new LU's O(m^3) (m/9 steps' worth)
 REFINE_FIRST = 1e-2      # the cached LU's first solve must leave at most this relative residual:
 #                          its A^-1 also serves the iterations' tangent (D A^-1 B), whose error it
 #                          then bounds; the stability test refactorises (exact_factors)
+REFINE_RATE = 0.1        # each later step must cut the residual at least tenfold
 
 
 def lattice_strengths(aic: np.ndarray, factors: tuple, b: np.ndarray) -> np.ndarray | None:
     """gamma with aic gamma = b to REFINE_RTOL, by iterative refinement with the LU
     factors of an influence matrix of a nearby shape (a chord/Shamanskii reuse: O(m^2)
     per step against O(m^3) for a new LU); None when the cached LU is too far from aic
-    (first relative residual above REFINE_FIRST), or the refinement stalls."""
+    (first relative residual above REFINE_FIRST), or a step contracts less than REFINE_RATE."""
     gamma = scipy.linalg.lu_solve(factors, b, check_finite=False)
     bnorm = float(np.linalg.norm(b)) or 1.0
     limit = REFINE_FIRST * bnorm
@@ -170,7 +171,7 @@ def lattice_strengths(aic: np.ndarray, factors: tuple, b: np.ndarray) -> np.ndar
         if rn <= REFINE_RTOL * bnorm:
             return gamma
         gamma = gamma + scipy.linalg.lu_solve(factors, res, check_finite=False)
-        limit = REFINE_FIRST * rn          # each step must contract as much as the first allows
+        limit = REFINE_RATE * rn
     return None
 
 
