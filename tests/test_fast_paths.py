@@ -273,3 +273,32 @@ def test_lattice_tangent_krylov_solve_matches_its_dense_matrix():
     x = K.factor(0.0)(b)
     assert K.krylov_iterations > 0
     np.testing.assert_allclose(x, np.linalg.solve(K.toarray(), b), rtol=1e-8, atol=1e-9 * np.abs(x).max())
+
+
+def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_ones_stay_double():
+    # LatticeTangent.matvec solves with the single-precision copy of A's LU (vlm.Factors):
+    # on the converged 100-element mainsail, J v agrees with the double-precision product
+    # to 1e-6 of |J v| (measured 1e-8-1e-7); a matrix whose LU pivots spread beyond
+    # SINGLE_PIVOT_RATIO offers no single-precision copy, and its products stay in double
+    import scipy.sparse as sp
+
+    from membrane_core.solve import coupled
+    model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]", "solver.stability=false"]))
+    r = coupled.solve_coupled(model)
+    st = model.structure
+    q = st.restraints.T.T @ (r.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
+    J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    assert isinstance(J.factors, vlm.Factors) and J.factors.single() is not None
+    double = coupled.LatticeTangent(J.K, J.D, J.B, tuple(J.factors))        # a plain tuple: double precision
+    for seed in range(3):
+        v = np.random.default_rng(seed).standard_normal(J.shape[0])
+        a, b = J.matvec(v), double.matvec(v)
+        assert np.linalg.norm(a - b) < 1e-6 * np.linalg.norm(b)
+        assert np.linalg.norm(a - b) > 0.0                                  # it did take the single path
+    graded = np.diag(np.logspace(0.0, -5.0, 40)) + 1e-9 * np.ones((40, 40))
+    f = vlm.factor(graded)
+    assert f.single() is None
+    t = coupled.LatticeTangent(sp.identity(40, format="csr"), sp.identity(40, format="csr"),
+                               sp.identity(40, format="csr"), f)
+    v = np.ones(40)
+    np.testing.assert_allclose(t.matvec(v), v - np.linalg.solve(graded, v), rtol=1e-12)

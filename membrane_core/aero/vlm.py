@@ -65,6 +65,7 @@ _CONTROL_FRACTION = {"quarter-chord": 1.0 / 3.0, "swept": 0.25}
 _CHORD_SHIFT = {"quarter-chord": 0.2, "swept": 0.125}
 # Pivot ratio min |u_ii| / max |u_ii| of the influence LU below which the condition is estimated.
 _PIVOT_SCREEN = 1e-8
+SINGLE_PIVOT_RATIO = 1e-3   # Factors.single: the smallest LU pivot at least this fraction of the largest
 # Smallest barycentric coordinate a shifted control point may have (keeps it inside slivers).
 _CP_MARGIN = 0.05
 # Vortex cores of the quarter-chord lattice (kernels._segment_at): a bound segment's radius is
@@ -501,7 +502,23 @@ def refined_solve(aic: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def factor(aic: np.ndarray, *, overwrite: bool = False):
+class Factors(tuple):
+    """LU factors (lu, piv) of an influence matrix, as scipy.linalg.lu_solve takes them, with
+    their single-precision copy made once on demand (single()): the coupled tangent's
+    products use it (aero_tangent.LatticeTangent.matvec)."""
+
+    def single(self) -> tuple | None:
+        """(lu32, piv), or None when the pivots spread more than SINGLE_PIVOT_RATIO (a
+        condition of ~1e5 or more, where single precision would lose the digits that
+        matter; the sails' influence matrices have pivot ratios 0.2-0.5, conditions 16-104)."""
+        if getattr(self, "_single", None) is None:
+            d = np.abs(np.diagonal(self[0]))
+            ok = d.size and d.min() >= SINGLE_PIVOT_RATIO * d.max()
+            self._single = (self[0].astype(np.float32, order="F"), self[1]) if ok else False
+        return self._single or None
+
+
+def factor(aic: np.ndarray, *, overwrite: bool = False) -> Factors:
     """LU factors of the influence matrix; a MeshError when it is (numerically) singular, as
     happens when elements overlap or coincide, instead of a silently wrong answer. With
     overwrite=True the factors take aic's memory (influence() returns it column-major, so
@@ -516,12 +533,12 @@ def factor(aic: np.ndarray, *, overwrite: bool = False):
     # 3e-11 / 6e-13), so the screen leaves a margin of 1000 before the 1e-13 limit
     diag = np.abs(np.diagonal(lu))
     if diag.min() > _PIVOT_SCREEN * diag.max():
-        return lu, piv
+        return Factors((lu, piv))
     rcond, info = scipy.linalg.lapack.dgecon(lu, norm1, norm="1")
     if info != 0 or not rcond > 1e-13:
         raise MeshError(f"the influence matrix is singular (reciprocal condition {rcond:.1e}): the mesh has "
                         "overlapping, coincident or folded elements")
-    return lu, piv
+    return Factors((lu, piv))
 
 
 def loads(lattice: Lattice, x: np.ndarray, onset, rho: float, gamma: np.ndarray, *, factors=None,

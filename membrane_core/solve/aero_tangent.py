@@ -237,7 +237,19 @@ class LatticeTangent:
         self.rtol = max(self.KRYLOV_RTOL, min(self.FORCING_MAX, eta)) if np.isfinite(eta) else self.KRYLOV_RTOL
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
-        return self.K @ v - self.D @ scipy.linalg.lu_solve(self.factors, self.B @ v, check_finite=False)
+        """J v. The triangular solve with A's factors is in single precision when they
+        offer it (vlm.Factors.single): it reads half the memory, the Krylov steps' main cost
+        at thousands of panels, and its relative error (~1e-7) is far below that of the
+        earlier shape's A^-1 the iterations already accept (up to REFINE_FIRST = 1e-2, in
+        coupled.py) and of the tangent itself; the stability test's dense J (toarray) and
+        the convergence test stay in double precision."""
+        Bv = self.B @ v
+        single = self.factors.single() if hasattr(self.factors, "single") else None
+        if single is not None:
+            x = scipy.linalg.lu_solve(single, Bv.astype(np.float32), check_finite=False)
+        else:
+            x = scipy.linalg.lu_solve(self.factors, Bv, check_finite=False)
+        return self.K @ v - self.D @ x
 
     DENSE_BLOCK = 512   # columns of D (A^-1 B) formed at a time in toarray
 
