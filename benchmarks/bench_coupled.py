@@ -77,6 +77,7 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
     rss = peak_rss_mb()
     t_up, up, _, _ = timed_solve([f"{key}={base + 1}"], flat.structure.positions)
     t_down, down, _, _ = timed_solve([f"{key}={base - 1}"], flat.structure.positions)
+    floor = per_iteration_floor(model, up)
     k = model.structure.restraints.n_dof
     a = np.random.default_rng(0).standard_normal((k, k)) + k * np.eye(k)
     lu = []
@@ -117,8 +118,38 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
             **{f"{k}_lattice": getattr(r, "lattice_solves", 0) or r.influence_builds
                for k, r in (("flat", flat), ("up", up), ("down", down))},
             **{f"{k}_lu": r.influence_builds for k, r in (("flat", flat), ("up", up), ("down", down))},
-            "peak_mb": rss, "solve_growth_mb": rss - rss0, "lu_s": min(lu),
+            "peak_mb": rss, "solve_growth_mb": rss - rss0, "lu_s": min(lu), **floor,
             "force": [float(v) for v in flat.aero.force], **step}
+
+
+def per_iteration_floor(model, res) -> dict:
+    """What every Newton iteration of a coupled solve must pay at least, timed on the
+    equilibrium `res` (best of three, the solve's own threads): one lattice evaluation's
+    Biot-Savart work and geometry (the influence matrix and the loads with their midpoint
+    velocities; no LU), and one sparse LU of the reduced tangent's sparse part with its
+    ordering known (as Newton's later factorisations have it). A warm step of n iterations
+    evaluates the lattice n + 1 times and factorises at least n - 1 times (its last step
+    may reuse the factorisation), so (n + 1) lattice + (n - 1) LU is its floor."""
+    from membrane_core.aero import vlm
+    from membrane_core.solve import coupled, sparse_lu
+    st, lat = model.structure, model.lattice
+    x = res.structure.positions
+    q = st.restraints.T.T @ (x - st.mesh.nodes - st.restraints.prescribed).ravel()
+    J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]
+    J = J() if callable(J) else J
+    K = getattr(J, "K", J)
+    sparse_lu.factor(K)                  # the ordering of this pattern, as in the solve
+    t_lat, t_lu = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        on = vlm.shape(lat, x, model.onset)
+        vlm.influence(lat, x, model.onset, on=on)
+        vlm.loads(lat, x, model.onset, model.rho, res.aero.gamma, on=on)
+        t_lat.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        sparse_lu.factor(K)
+        t_lu.append(time.perf_counter() - t0)
+    return {"lattice_eval_s": min(t_lat), "sparse_lu_s": min(t_lu)}
 
 
 def run(tree: Path, name: str, divisions: int, extra: list[str] = ()) -> dict:
@@ -167,6 +198,12 @@ def main() -> None:
             print(f"{name:>15} {r['elements']:>5} {r['dofs']:>5} {label:>4} | {r['flat_s']:>6.2f}s {lat('flat')} | "
                   f"{r['up_s']:>6.2f}s {lat('up')} {r['down_s']:>6.2f}s {lat('down')} | {med} | "
                   f"{r['peak_mb']:>7.0f} | {r['lu_s']:>7.3f}s", flush=True)
+            if "lattice_eval_s" in r:
+                n_it = r["up_it"]
+                fl = (n_it + 1) * r["lattice_eval_s"] + (n_it - 1) * r["sparse_lu_s"]
+                print(f"{'':>15} per iteration at least: lattice evaluation {r['lattice_eval_s'] * 1e3:.1f} ms, "
+                      f"sparse LU {r['sparse_lu_s'] * 1e3:.1f} ms; floor of the +1 deg step ({n_it} iterations) "
+                      f"{fl:.3f} s", flush=True)
             if "ramp_plain" in r:
                 # steps 3-6 of the ramp: the predictor has two equilibria behind it from step 2 on
                 p, q = (np.array(r[k][2:]) for k in ("ramp_plain", "ramp_secant"))
