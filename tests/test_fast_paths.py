@@ -275,16 +275,23 @@ def test_lattice_tangent_krylov_solve_matches_its_dense_matrix():
     np.testing.assert_allclose(x, np.linalg.solve(K.toarray(), b), rtol=1e-8, atol=1e-9 * np.abs(x).max())
 
 
-def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_ones_stay_double():
-    # LatticeTangent.matvec solves with the single-precision copy of A's LU (vlm.Factors):
-    # on the converged 100-element mainsail, J v agrees with the double-precision product
-    # to 1e-6 of |J v| (measured 1e-8-1e-7); a matrix whose LU pivots spread beyond
-    # SINGLE_PIVOT_RATIO offers no single-precision copy, and its products stay in double
+def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_ones_stay_double(monkeypatch):
+    # LatticeTangent.matvec solves with the single-precision copy of A's LU (vlm.Factors)
+    # while the Krylov tolerance is at least SINGLE_RTOL: on the converged 100-element
+    # mainsail J v then agrees with the double-precision product to 1e-6 of |J v| (measured
+    # 1e-8-1e-7); at tighter tolerances it is the double product. A matrix whose LU pivots
+    # spread beyond SINGLE_PIVOT_RATIO offers no single-precision copy. And a solve from flat
+    # never falls back to the dense tangent (with single precision at every tolerance, GMRES
+    # stalled short of 1e-11 on this mesh and one step formed the dense J)
     import scipy.sparse as sp
 
     from membrane_core.solve import coupled
     model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]", "solver.stability=false"]))
+    dense = []
+    real = coupled.LatticeTangent.toarray
+    monkeypatch.setattr(coupled.LatticeTangent, "toarray", lambda self: dense.append(1) or real(self))
     r = coupled.solve_coupled(model)
+    assert r.converged and not dense
     st = model.structure
     q = st.restraints.T.T @ (r.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
     J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
@@ -292,9 +299,12 @@ def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_o
     double = coupled.LatticeTangent(J.K, J.D, J.B, tuple(J.factors))        # a plain tuple: double precision
     for seed in range(3):
         v = np.random.default_rng(seed).standard_normal(J.shape[0])
+        J.forcing(1e-3)                                                     # Krylov tolerance 1e-5
         a, b = J.matvec(v), double.matvec(v)
         assert np.linalg.norm(a - b) < 1e-6 * np.linalg.norm(b)
         assert np.linalg.norm(a - b) > 0.0                                  # it did take the single path
+        J.forcing(1e-12)                                                    # 1e-11: double precision
+        np.testing.assert_array_equal(J.matvec(v), b)
     graded = np.diag(np.logspace(0.0, -5.0, 40)) + 1e-9 * np.ones((40, 40))
     f = vlm.factor(graded)
     assert f.single() is None

@@ -221,6 +221,7 @@ class LatticeTangent:
     # solve (21 against 20); 1e-5 does not.
     FORCING_MAX = 1e-5
     FORCING_FACTOR = 1e-2
+    SINGLE_RTOL = 1e-6    # matvec: single-precision solves with A's LU only for Krylov tolerances this loose
 
     def __init__(self, K: sp.csr_matrix, D: sp.csr_matrix, B: sp.csr_matrix, factors: tuple,
                  aic: np.ndarray | None = None):
@@ -238,14 +239,17 @@ class LatticeTangent:
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
         """J v. The triangular solve with A's factors is in single precision when they
-        offer it (vlm.Factors.single): it reads half the memory, the Krylov steps' main cost
-        at thousands of panels, and its relative error (~1e-7) is far below that of the
-        earlier shape's A^-1 the iterations already accept (up to REFINE_FIRST = 1e-2, in
-        coupled.py) and of the tangent itself; the stability test's dense J (toarray) and
-        the convergence test stay in double precision."""
+        offer it (vlm.Factors.single) and the Krylov tolerance is at least SINGLE_RTOL: it
+        reads half the memory, the Krylov steps' main cost at thousands of panels, and its
+        relative error (1e-8-1e-7 of J v, measured) is far below that of the earlier shape's
+        A^-1 the iterations already accept (up to REFINE_FIRST = 1e-2, in coupled.py) and
+        of the tangent itself. Below SINGLE_RTOL (the last, tightest steps) that rounding
+        would stall GMRES short of its tolerance and send the step to the dense tangent, so
+        the solve is in double precision there, as are the stability test's dense J
+        (toarray) and the convergence test."""
         Bv = self.B @ v
         single = self.factors.single() if hasattr(self.factors, "single") else None
-        if single is not None:
+        if single is not None and self.rtol >= self.SINGLE_RTOL:
             x = scipy.linalg.lu_solve(single, Bv.astype(np.float32), check_finite=False)
         else:
             x = scipy.linalg.lu_solve(self.factors, Bv, check_finite=False)
