@@ -60,7 +60,12 @@ def hook(d: int, pressure, overrides: list[str]) -> dict:
     volume = float(((u[mesh.triangles].mean(axis=1) @ NORMAL) * mesh.areas).sum())
     w = LinearTriInterpolator(Triangulation((mesh.nodes - TACK) @ BOOM, mesh.nodes[:, 2] - TACK[2], mesh.triangles),
                               u @ NORMAL)
-    z, chord = 0.5 * LUFF, 0.5 * FOOT
+    # the leech at mid height, from the mesh's own leech nodes: the designed sail is cambered,
+    # so its leech projects a little inside FOOT (1 - z / LUFF) on the boom line
+    leech = mesh.nodes[mesh.node_sets["leech"]]
+    ls, lz = (leech - TACK) @ BOOM, leech[:, 2] - TACK[2]
+    z = 0.5 * LUFF
+    chord = float(np.interp(z, *(a[np.argsort(lz)] for a in (lz, ls))))
     h = chord / (d / 2)                                   # chordwise element size at mid height
     slope = (float(w(chord * (1 - 1e-9), z)) - float(w(chord - 0.5 * h, z))) / (0.5 * h)
     rigid = load_case("mainsail", [f"mesh.divisions=[{d}]", *overrides])

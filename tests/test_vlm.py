@@ -422,9 +422,10 @@ def test_vortex_core_bounds_the_velocity_of_a_wake_leg():
 @pytest.mark.slow
 def test_quarter_chord_mainsail_drive_settles_with_the_mesh():
     # The rigid built-in mainsail's drive changes by less than 1 % between 400 and 1600
-    # elements with the quarter-chord lattice (measured 766.3 -> 760.8 N, 0.72 %); the
-    # paper lattice moves 2.0 % (798.2 -> 782.0 N), checked here as the contrast.
+    # elements with the quarter-chord lattice (measured 1040.8 -> 1045.1 N, +0.41 %). On the
+    # sail before its corner rings, battens and designed mould (766.3 -> 760.8 N) the paper
+    # lattice moved 2.0 % and was checked here as the contrast; on this sail it settles as
+    # well (1066.1 -> 1060.3 N, -0.54 %), so only the bound on the shipped lattice remains.
     def drive(n, lattice):
         return solve_rigid(load_case("mainsail", [f"mesh.divisions=[{n}]", f"aero.lattice={lattice}"])).extra["drive"]
     assert abs(drive(40, "quarter-chord") / drive(20, "quarter-chord") - 1.0) < 0.01
-    assert abs(drive(40, "paper") / drive(20, "paper") - 1.0) > 0.015
