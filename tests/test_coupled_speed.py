@@ -260,3 +260,62 @@ def test_refinement_with_a_nearby_lu_reaches_round_off_or_gives_way_to_a_new_lu(
         assert np.linalg.norm((A + E) @ gamma - b) <= coupled.REFINE_RTOL * np.linalg.norm(b)
     else:
         assert gamma is None
+
+
+def test_tangent_reuses_an_earlier_lu_as_preconditioner_and_falls_back_to_its_own(monkeypatch):
+    # LatticeTangent(reuse={"lu", "allow"}): GMRES preconditioned by the LU of a nearby K of
+    # the same pattern solves J without factorising K; an LU of a matrix far from K leaves
+    # GMRES short within REUSE_MAXITER, and K's own LU is made and kept for the next tangent
+    import scipy.linalg
+    import scipy.sparse as sp
+
+    from membrane_core.solve import aero_tangent, sparse_lu
+    rng = np.random.default_rng(5)
+    n, m = 60, 8
+    base = sp.random(n, n, density=0.1, random_state=6, format="csr") + sp.identity(n, format="csr") * 4.0
+    K = (base + base.T).tocsr()
+    D = sp.csr_matrix(rng.standard_normal((n, m)) * 0.1)
+    B = sp.csr_matrix(rng.standard_normal((m, n)) * 0.1)
+    A = np.eye(m) + 0.1 * rng.standard_normal((m, m))
+    factors = scipy.linalg.lu_factor(A)
+    J = K.toarray() - D.toarray() @ np.linalg.solve(A, B.toarray())
+    b = rng.standard_normal(n)
+    made = []
+    real = sparse_lu.factor
+    monkeypatch.setattr(sparse_lu, "factor", lambda P: made.append(1) or real(P))
+    near = (K + 1e-6 * sp.identity(n, format="csr")).tocsr()
+    far = sp.diags(np.logspace(-3.0, 3.0, n) * rng.choice([-1.0, 1.0], n), format="csr")   # unrelated to K
+    for old, lus in ((real(near), 0), (real(far), 1)):
+        made.clear()
+        reuse = {"lu": old, "allow": True}
+        t = aero_tangent.LatticeTangent(K, D, B, factors, reuse=reuse)
+        t.forcing(1e-12)
+        x = t.factor(0.0)(b)
+        assert np.linalg.norm(J @ x - b) < 1e-9 * np.linalg.norm(b)
+        assert len(made) == lus
+        assert (reuse["lu"] is old) == (lus == 0)          # its own LU replaces a poor one
+    made.clear()
+    aero_tangent.LatticeTangent(K, D, B, factors, reuse={"lu": real(near), "allow": False}).factor(0.0)
+    assert len(made) == 1                                   # not allowed: its own LU, as before
+
+
+def test_frozen_lattice_tail_reuses_the_sparse_lu_and_keeps_the_equilibrium(monkeypatch):
+    # lagged.REUSE_BELOW: below a true residual of 1e-4 the inner steps precondition GMRES
+    # with the last sparse LU made. From flat on the 100-element mainsail: fewer sparse LUs
+    # than with the reuse off, the same iterations and equilibrium to the tolerance
+    from membrane_core.solve import lagged, sparse_lu
+    model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]", "solver.stability=false"]))
+    made = []
+    real = sparse_lu.factor
+    monkeypatch.setattr(sparse_lu, "factor", lambda P: made.append(1) or real(P))
+    results, counts = [], []
+    for below in (lagged.REUSE_BELOW, 0.0):
+        monkeypatch.setattr(lagged, "REUSE_BELOW", below)
+        made.clear()
+        results.append(_solve(model))
+        counts.append(len(made))
+    reused, fresh = results
+    assert reused.converged and fresh.converged and reused.iterations == fresh.iterations
+    assert counts[0] < counts[1], counts
+    assert np.abs(reused.structure.positions - fresh.structure.positions).max() < 1e-6 * 4.35
+    np.testing.assert_allclose(reused.aero.force, fresh.aero.force, rtol=1e-8)

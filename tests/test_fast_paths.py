@@ -241,9 +241,9 @@ def test_inexact_newton_forcing_cuts_krylov_iterations_not_the_answer(monkeypatc
     counts = []
     real = LT._krylov
 
-    def counted(self, lu, b, shift=0.0):
+    def counted(self, lu, b, shift=0.0, limit=None):
         before = self.krylov_iterations
-        x = real(self, lu, b, shift)
+        x = real(self, lu, b, shift, limit)
         counts[-1] += self.krylov_iterations - before
         return x
     monkeypatch.setattr(LT, "_krylov", counted)

@@ -223,9 +223,12 @@ class LatticeTangent:
     FORCING_FACTOR = 1e-2
     SINGLE_RTOL = 1e-6    # matvec: single-precision solves with A's LU only for Krylov tolerances this loose
 
+    REUSE_MAXITER = 30   # Krylov iterations allowed with a reused preconditioner before K's own LU
+
     def __init__(self, K: sp.csr_matrix, D: sp.csr_matrix, B: sp.csr_matrix, factors: tuple,
-                 aic: np.ndarray | None = None):
+                 aic: np.ndarray | None = None, reuse: dict | None = None):
         self.K, self.D, self.B, self.factors, self.aic = K, D, B, factors, aic
+        self.reuse = reuse      # {"lu": TangentLU of an earlier K of this pattern, "allow": bool}
         self.shape = K.shape
         self._dense = None
         self.krylov_iterations = 0
@@ -322,22 +325,43 @@ class LatticeTangent:
         K + shift I (a shift: pseudo-transient steps); newton._Singular when J + shift I is
         singular (one found only after GMRES failed gives a non-finite step, which newton
         reports). The dense J + shift I and its LU when K + shift I does not factor or GMRES
-        does not converge."""
+        does not converge.
+
+        With `reuse` allowed (and no shift), the sparse LU of an earlier K of the same
+        pattern preconditions GMRES instead (no LU of this K), for at most REUSE_MAXITER
+        iterations; K's own LU is made only if that does not converge. The frozen-lattice
+        solve allows it in its tail, where K changes by micrometres of shape (lagged.py).
+        The Krylov solve is on this J either way."""
         from .newton import _factor, _Singular
         n = self.shape[0]
+        reuse = self.reuse
+        old = reuse.get("lu") if reuse is not None and reuse.get("allow") and not shift else None
+        if old is not None and tuple(old.lu.shape) != tuple(self.shape):
+            old = None
         P = (self.K + shift * sp.identity(n, format="csr")) if shift else self.K
-        try:
-            lu = sparse_lu.factor(P)
-        except RuntimeError:
-            return _factor(self.toarray(), shift)
+        lu = None
+        if old is None:
+            try:
+                lu = self._own_lu(P)
+            except RuntimeError:
+                return _factor(self.toarray(), shift)
         dense_solve = None
 
         def solve(b: np.ndarray) -> np.ndarray:
-            nonlocal dense_solve
+            nonlocal dense_solve, lu
             if dense_solve is None:
-                x = self._krylov(lu, b, shift)
-                if x is not None:
-                    return x
+                if lu is None:
+                    x = self._krylov(old, b, shift, limit=self.REUSE_MAXITER)
+                    if x is not None:
+                        return x
+                    try:
+                        lu = self._own_lu(P)
+                    except RuntimeError:
+                        lu = False
+                if lu is not False:
+                    x = self._krylov(lu, b, shift)
+                    if x is not None:
+                        return x
                 try:
                     dense_solve = _factor(self.toarray(), shift)
                 except _Singular:
@@ -345,9 +369,17 @@ class LatticeTangent:
             return dense_solve(b)
         return solve
 
-    def _krylov(self, lu, b: np.ndarray, shift: float = 0.0) -> np.ndarray | None:
+    def _own_lu(self, P):
+        """The sparse LU of P (RuntimeError when singular), kept for later tangents when
+        `reuse` asks for it."""
+        lu = sparse_lu.factor(P)
+        if self.reuse is not None and P is self.K:
+            self.reuse["lu"] = lu
+        return lu
+
+    def _krylov(self, lu, b: np.ndarray, shift: float = 0.0, limit: int | None = None) -> np.ndarray | None:
         """GMRES on J_s P^-1 y = b, x = P^-1 y (J_s = J + shift I, P = K + shift I): the
-        residual GMRES minimises is J_s's own."""
+        residual GMRES minimises is J_s's own. limit: Krylov iterations (KRYLOV_MAXITER)."""
         n = self.shape[0]
         bnorm = float(np.linalg.norm(b))
         if bnorm == 0.0:
@@ -360,7 +392,7 @@ class LatticeTangent:
 
         def callback(_):
             count[0] += 1
-        y, info = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=self.KRYLOV_MAXITER,
+        y, info = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=limit or self.KRYLOV_MAXITER,
                                   maxiter=1, callback=callback, callback_type="pr_norm")
         self.krylov_iterations += count[0]
         x = lu.solve(y)

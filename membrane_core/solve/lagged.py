@@ -17,7 +17,10 @@ step, against 8x for the membrane). So each outer iteration
 The outer iteration converges at the rate of the error of J_a (about 1e-2 per outer
 iteration on the mainsail), so a warm re-solve takes a handful of lattice solves whatever
 the structure's nonlinearity. When an outer step does not halve the true residual, or an
-inner solve fails, the caller falls back to plain Newton from the best point.
+inner solve fails, the caller falls back to plain Newton from the best point. Below a true
+residual of REUSE_BELOW the inner steps precondition GMRES with the last sparse LU made
+instead of factorising their own (LatticeTangent reuse): the shape then moves by
+micrometres per outer iteration.
 """
 from __future__ import annotations
 
@@ -34,6 +37,8 @@ log = logging.getLogger(__name__)
 
 INNER_FRACTION = 1e-2   # inner solve to this fraction of the current true residual
 OUTER_CONTRACTION = 0.5  # an outer step must at least halve the true residual
+REUSE_BELOW = 1e-4      # below this true residual the inner steps precondition GMRES with the last
+#                         sparse LU made (LatticeTangent reuse): the shape moves by micrometres there
 
 
 def solve_lagged(true_residual: Callable, structural: Callable, frozen_lattice: Callable, q0: np.ndarray, *,
@@ -53,6 +58,7 @@ def solve_lagged(true_residual: Callable, structural: Callable, frozen_lattice: 
     steps; residual_history holds the true residual of each outer iterate; `converged`
     False with the best iterate when the outer iteration stalls."""
     q = np.array(q0, float)
+    reuse = {"lu": None, "allow": False}    # the inner tangents' last sparse LU (LatticeTangent)
     r, _, f_ref = true_residual(q)
     norm = float(np.linalg.norm(r))
     history = [norm / f_ref]
@@ -75,12 +81,13 @@ def solve_lagged(true_residual: Callable, structural: Callable, frozen_lattice: 
             break
         F, K_a, D, B, factors = frozen_lattice(q)
         q_k = q.copy()
+        reuse["allow"] = norm / f_ref <= REUSE_BELOW
 
         def model(p, q_k=q_k, F=F, K_a=K_a, D=D, B=B, factors=factors):
             r_s, K_s = structural(p)
             dp = p - q_k
             r_in = r_s - F - K_a @ dp - D @ scipy.linalg.lu_solve(factors, B @ dp, check_finite=False)
-            return r_in, (lambda: LatticeTangent((K_s() - K_a).tocsr(), D, B, factors)), f_ref
+            return r_in, (lambda: LatticeTangent((K_s() - K_a).tocsr(), D, B, factors, reuse=reuse)), f_ref
 
         inner_tol = max(0.1 * tol, INNER_FRACTION * norm / f_ref)
         inner = newton(model, q_k, tol=inner_tol, max_iter=min(inner_max, max_steps - iterations),
