@@ -319,3 +319,34 @@ def test_frozen_lattice_tail_reuses_the_sparse_lu_and_keeps_the_equilibrium(monk
     assert counts[0] < counts[1], counts
     assert np.abs(reused.structure.positions - fresh.structure.positions).max() < 1e-6 * 4.35
     np.testing.assert_allclose(reused.aero.force, fresh.aero.force, rtol=1e-8)
+
+
+def test_sparse_lu_gives_the_same_bits_first_time_and_after(monkeypatch):
+    # sparse_lu.factor: the ordering is found once per pattern and every factorisation, the
+    # first included, factors the permuted matrix in it, so a solve does not depend on what
+    # was factorised before (the first one used to return the ordering run's own LU, and a
+    # solve in a fresh process differed from the same solve after others by 1e-14 of the
+    # force: a resumed sweep's CSV was then not byte-identical)
+    import scipy.sparse as sp
+
+    from membrane_core.solve import sparse_lu
+    monkeypatch.setattr(sparse_lu, "_ORDERINGS", type(sparse_lu._ORDERINGS)())
+    rng = np.random.default_rng(8)
+    n = 300
+    A = sp.random(n, n, density=0.02, random_state=9, format="csc")
+    A = (A + A.T + sp.diags(rng.uniform(4.0, 8.0, n))).tocsc()
+    A.data += 1e-3 * rng.standard_normal(A.nnz)                 # not symmetric in value
+    b = rng.standard_normal(n)
+    first = sparse_lu.factor(A).solve(b)
+    again = sparse_lu.factor(A).solve(b)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_allclose(A @ first, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+    # and the coupled solve: the second point of a warm-started chain solved in a fresh
+    # state (no orderings known) equals the chain's own
+    monkeypatch.setattr(sparse_lu, "_ORDERINGS", type(sparse_lu._ORDERINGS)())
+    cases = [load_case("triangular-sail", ["mesh.divisions=[10]", f"flow.alpha_deg={a}"]) for a in (4, 6)]
+    x = analysis.solve(cases[0]).nodes
+    chain = analysis.solve(cases[1], x0=x).force
+    monkeypatch.setattr(sparse_lu, "_ORDERINGS", type(sparse_lu._ORDERINGS)())
+    np.testing.assert_array_equal(analysis.solve(cases[1], x0=x).force, chain)

@@ -6,9 +6,12 @@ factorises it at every iteration. SuperLU's minimum-degree ordering on the patte
 A^T + A (with the diagonal preferred as pivot: the tangent is structurally symmetric) was
 about half of each factorisation (measured on the mainsail's 1600-dof tangent: 28.4 ms with
 the ordering, 15.1 ms for the same elimination with it given, the fill equal). So the first
-factorisation of a pattern keeps its ordering, and later ones factor the symmetrically
-permuted matrix in that order. The ordering is a function of the pattern alone, so a result
-does not depend on which matrices were factorised before.
+factorisation of a pattern keeps its ordering, and every factorisation, the first one
+included, factors the symmetrically permuted matrix in that order. The ordering is a
+function of the pattern alone, so a result does not depend on which matrices were
+factorised before. (The first factorisation used to return the ordering run's own LU,
+whose round-off differs: a solve in a fresh process then differed from the same solve
+after others, by 1e-14 of the force, and a resumed sweep was not byte-identical.)
 """
 from __future__ import annotations
 
@@ -51,10 +54,10 @@ def factor(A) -> TangentLU:
     key = _key(A)
     p = _ORDERINGS.get(key)
     if p is None:
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", **_OPTIONS)
-        _ORDERINGS[key] = np.argsort(lu.perm_c)
+        p = np.argsort(spla.splu(A, permc_spec="MMD_AT_PLUS_A", **_OPTIONS).perm_c)
+        _ORDERINGS[key] = p
         if len(_ORDERINGS) > _KEEP:
             _ORDERINGS.popitem(last=False)
-        return TangentLU(lu, None)
-    _ORDERINGS.move_to_end(key)
+    else:
+        _ORDERINGS.move_to_end(key)
     return TangentLU(spla.splu(A[p][:, p].tocsc(), permc_spec="NATURAL", **_OPTIONS), p)
