@@ -27,16 +27,14 @@ _KEEP = 16                                # patterns remembered (a rig and its c
 
 
 class TangentLU:
-    """LU factors of A (n, n) as A[p][:, p] = P A P^T (p None: A itself). solve(b) takes
-    b (n,) or (n, r); `lu` is SuperLU's object for the permuted matrix (its U diagonal and
-    permutations give det A's sign: a symmetric permutation leaves the determinant)."""
+    """LU factors of A (n, n) as A[p][:, p] = P A P^T. solve(b) takes b (n,) or (n, r);
+    `lu` is SuperLU's object for the permuted matrix (its U diagonal and permutations give
+    det A's sign: a symmetric permutation leaves the determinant)."""
 
-    def __init__(self, lu, p: np.ndarray | None):
+    def __init__(self, lu, p: np.ndarray):
         self.lu, self.p = lu, p
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        if self.p is None:
-            return self.lu.solve(b)
         b = np.asarray(b, float)
         x = np.empty_like(b)
         x[self.p] = self.lu.solve(b[self.p])
