@@ -2,8 +2,9 @@
 memory from the unloaded (flat) shape, warm re-solves after +1 and -1 deg of incidence
 (AWA for the mainsail, alpha for the triangular sail), a warm quasi-static step through
 the FMU's co-simulation layer (cosim.equilibrium, which rebuilds nothing when the model
-cache holds the case; alternating +-1 deg, and a ramp of +0.5 deg per step with and
-without the secant predictor), and a scaling table with the fitted growth exponent and the time
+cache holds the case; alternating +-1 deg from the last shape alone, the same alternation
+and a settling sequence with the predictor as the FMU steps, and a ramp of +0.5 deg per
+step with and without the predictor), and a scaling table with the fitted growth exponent and the time
 of one dense LU of the reduced tangent's size as the floor it is compared with.
 
 Each measurement runs in a fresh Python process (peak RSS is that process's). With
@@ -90,19 +91,33 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
     step = {}
     if name == "mainsail":
         case = load_case(name, opts)
-        prev = cosim.default_inputs(case)
-        x = flat.structure.positions
-        times = []
-        for awa in (base + 1, base, base + 1, base):
-            inp = cosim.Inputs(AWS=prev.AWS, AWA=awa)
-            t0 = time.perf_counter()
-            r = cosim.equilibrium(case, inp, prev, x)
-            times.append(time.perf_counter() - t0)
-            prev, x = inp, r.nodes
-        step = {"cosim_steps": times, "cosim_converged": bool(r.converged)}
+        has_predictor = "before" in inspect.signature(cosim.equilibrium).parameters
+
+        def walk(awas, predictor):
+            # cosim steps through AWA values, each from the last equilibrium; with the
+            # predictor the equilibrium before it is passed as well, as the FMU does
+            prev, x, before, out = cosim.default_inputs(case), flat.structure.positions, None, []
+            for awa in awas:
+                inp = cosim.Inputs(AWS=prev.AWS, AWA=awa)
+                kw = {"before": before} if predictor and has_predictor else {}
+                t0 = time.perf_counter()
+                r = cosim.equilibrium(case, inp, prev, x, **kw)
+                out.append((time.perf_counter() - t0, int(r.iterations), bool(r.converged)))
+                before, prev, x = (prev, x), inp, r.nodes
+            return out
+        alternating = (base + 1, base, base + 1, base)
+        plain = walk(alternating, False)
+        step = {"cosim_steps": [t for t, _, _ in plain], "cosim_converged": all(ok for _, _, ok in plain)}
+        if has_predictor:
+            # as the FMU steps: the alternation with its predictor (the back steps start on
+            # the line through the last two equilibria, in a tree that has it), and a
+            # settling sequence as a VPP's iterations make (steps 3-6 fall between the
+            # last two equilibria)
+            step["fmu_alternating"] = walk(alternating, True)
+            step["fmu_settling"] = walk((base + 1, base + 0.4, base + 0.7, base + 0.55, base + 0.62, base + 0.59),
+                                        True)
         # a ramp (AWA +0.5 deg per step), with and without the secant predictor
         # (cosim.secant_start), each from the cold equilibrium; a tree without it: neither
-        has_predictor = "before" in inspect.signature(cosim.equilibrium).parameters
         for label, predictor in (("ramp_plain", False), ("ramp_secant", True)) if has_predictor else ():
             prev, x, before, ramp = cosim.default_inputs(case), flat.structure.positions, None, []
             for j in range(1, 7):
@@ -204,6 +219,11 @@ def main() -> None:
                 print(f"{'':>15} per iteration at least: lattice evaluation {r['lattice_eval_s'] * 1e3:.1f} ms, "
                       f"sparse LU {r['sparse_lu_s'] * 1e3:.1f} ms; floor of the +1 deg step ({n_it} iterations) "
                       f"{fl:.3f} s", flush=True)
+            for k, what in (("fmu_alternating", "alternating +-1 deg"), ("fmu_settling", "settling 36/35.4/35.7/...")):
+                if k in r:
+                    w = np.array(r[k])[1:]     # from the second step on the predictor has two equilibria
+                    print(f"{'':>15} as the FMU steps (predictor on), {what}, steps 2-: "
+                          f"{np.median(w[:, 0]):.3f} s median ({w[:, 1].astype(int).tolist()} iterations)", flush=True)
             if "ramp_plain" in r:
                 # steps 3-6 of the ramp: the predictor has two equilibria behind it from step 2 on
                 p, q = (np.array(r[k][2:]) for k in ("ramp_plain", "ramp_secant"))

@@ -2,8 +2,8 @@
 worker in fmu_src/ only map FMI variables to these functions).
 
 Each communication point is the quasi-static equilibrium for the inputs at the end of the
-step, warm-started from the previous shape, or first from the secant of the last two
-shapes when the inputs keep moving along their last change (secant_start). A large input
+step, warm-started from the previous shape, or first from the line through the last two
+shapes when the inputs move along their last change, ahead or back (secant_start). A large input
 jump is crossed by internal continuation (the inputs are interpolated in sub-steps). The variable names produced
 here are the FMU's contract (README, "MembraneWing.fmu").
 """
@@ -150,7 +150,7 @@ def tearing(base: Case, result: Result, limit: float = 0.2) -> str | None:
 # 1 deg of AWA and heel, 1 cm of a restraint displacement.
 _INPUT_SCALE = {"AWS": 1.0, "AWA": 1.0, "heel": 1.0, "displacement": 0.01}
 SECANT_ALIGNMENT = 0.05   # the new input change may differ from s times the last by this fraction
-SECANT_REACH = 2.0        # at most this many times the last change ahead
+SECANT_REACH = 2.0        # at most this many times the last change beyond the last two equilibria
 
 
 def _input_vector(inputs: Inputs, groups: list[str]) -> np.ndarray:
@@ -161,10 +161,15 @@ def _input_vector(inputs: Inputs, groups: list[str]) -> np.ndarray:
 
 def secant_start(before: tuple[Inputs, np.ndarray], previous: Inputs, x_previous: np.ndarray,
                  inputs: Inputs) -> np.ndarray | None:
-    """A start for `inputs` extrapolated from the last two equilibria along the inputs' path:
+    """A start for `inputs` on the line through the last two equilibria in input space:
     x_previous + s (x_previous - x_before), when the new input change is s times the last
-    one (0 < s <= SECANT_REACH, within SECANT_ALIGNMENT of it in the units of _INPUT_SCALE);
-    None otherwise - a reversal, a turn or a standstill starts from x_previous as before.
+    one (within SECANT_ALIGNMENT of it in the units of _INPUT_SCALE) and the new inputs lie
+    at most SECANT_REACH times the last change beyond either end: 0 < s <= SECANT_REACH
+    extrapolates ahead, -1 <= s < 0 interpolates back between the two (s = -1 is the
+    equilibrium before, as when a VPP's iterations go back and forth), and
+    -1 - SECANT_REACH <= s < -1 extrapolates beyond it. None otherwise - a turn, a
+    standstill or a long jump starts from x_previous as before. The start is only tried
+    first: the solve converges on the true residual from it or moves on to x_previous.
     before: (inputs, shape (n, 3) m) of the equilibrium before `previous`."""
     inputs_before, x_before = before
     groups = sorted(set(inputs.displacements) | set(previous.displacements) | set(inputs_before.displacements))
@@ -174,7 +179,8 @@ def secant_start(before: tuple[Inputs, np.ndarray], previous: Inputs, x_previous
     if size == 0.0 or not np.any(new) or np.shape(x_before) != np.shape(x_previous):
         return None
     s = float(new @ last) / size
-    if not 0.0 < s <= SECANT_REACH or np.linalg.norm(new - s * last) > SECANT_ALIGNMENT * np.linalg.norm(new):
+    if not (0.0 < s <= SECANT_REACH or -1.0 - SECANT_REACH <= s < 0.0) \
+            or np.linalg.norm(new - s * last) > SECANT_ALIGNMENT * np.linalg.norm(new):
         return None
     return x_previous + s * (x_previous - x_before)
 
@@ -199,8 +205,8 @@ def equilibrium(base: Case, inputs: Inputs, previous: Inputs | None, x0: np.ndar
                 before: tuple[Inputs, np.ndarray] | None = None, stability: bool | None = None) -> Result:
     """The quasi-static equilibrium for `inputs`, warm-started from shape x0 (reached for
     `previous`). With `before`, the (inputs, shape) of the equilibrium before that, a start
-    extrapolated along the inputs' path (secant_start) is tried first when the inputs keep
-    moving the way they did. When the direct warm solve fails, the inputs are interpolated
+    on the line through the two (secant_start) is tried first when the inputs move along
+    that line, ahead or back. When the direct warm solve fails, the inputs are interpolated
     from `previous` in 2, 4, ... sub-steps. Returns the last result (check .converged).
 
     Budget: `max_iterations` caps the Newton iterations of each solve at what is left of

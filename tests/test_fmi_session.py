@@ -195,15 +195,40 @@ def test_steps_along_a_ramp_start_from_the_secant_and_reach_the_same_equilibrium
     assert sum(predicted[1:]) < sum(plain[1:])
 
 
-def test_the_secant_start_extrapolates_only_along_the_inputs_path():
+def test_the_secant_start_lies_on_the_line_through_the_last_two_equilibria():
     x0, x1 = np.zeros((3, 3)), np.ones((3, 3))
     a, b = cosim.Inputs(AWS=8.0, AWA=35.0), cosim.Inputs(AWS=8.0, AWA=36.0)
-    ahead = cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=36.5))
-    np.testing.assert_allclose(ahead, 1.5)                       # half the last change further on
-    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=35.0)) is None   # a reversal
-    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=9.0, AWA=36.0)) is None   # a turn
-    assert cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=8.0, AWA=39.0)) is None   # too far ahead
-    assert cosim.secant_start((a, x0), b, x1, b) is None                                  # no change
+
+    def start(awa, aws=8.0):
+        return cosim.secant_start((a, x0), b, x1, cosim.Inputs(AWS=aws, AWA=awa))
+    np.testing.assert_allclose(start(36.5), 1.5)           # half the last change further on
+    np.testing.assert_allclose(start(35.0), 0.0)           # back: the equilibrium before
+    np.testing.assert_allclose(start(35.25), 0.25)         # back, between the two
+    np.testing.assert_allclose(start(34.0), -1.0)          # back, beyond the one before
+    assert start(36.0, aws=9.0) is None                    # a turn
+    assert start(39.0) is None                             # too far ahead (3 changes)
+    assert start(32.0) is None                             # too far back (3 changes beyond the one before)
+    assert cosim.secant_start((a, x0), b, x1, b) is None   # no change
+
+
+def test_a_step_back_starts_from_the_equilibrium_before_and_reaches_the_same_outputs(model):
+    # AWA 35 -> 36 -> 35 -> 35.5: the step back to 35 starts from the equilibrium already
+    # found there, the step to 35.5 from halfway between the last two; the outputs are
+    # those of a plain warm start to the solver's tolerance, with fewer Newton iterations
+    plain_model = fmi.load_model(Path(model.base.source).parent)
+    assert fmi.initialise(plain_model).status == "ok"
+    predicted, plain = [], []
+    for awa in (36.0, 35.0, 35.5):
+        model.values["AWA"] = plain_model.values["AWA"] = awa
+        assert fmi.step(model).status == "ok"
+        plain_model.before = None                  # never a predictor: the warm start alone
+        assert fmi.step(plain_model).status == "ok"
+        predicted.append(model.values["iterations"])
+        plain.append(plain_model.values["iterations"])
+        for key in ("lift", "drag", "drive", "clew.Fx", "stress_max"):
+            assert model.values[key] == pytest.approx(plain_model.values[key], rel=1e-6), key
+    assert predicted[0] == plain[0]                # the first step has one equilibrium behind it
+    assert predicted[1] < plain[1] and predicted[2] < plain[2], (predicted, plain)
 
 
 def test_a_saved_state_keeps_the_predictor_history(model):
