@@ -145,3 +145,45 @@ def test_large_dense_algebra_takes_two_blas_threads_and_the_same_answer(monkeypa
     assert found["two"].stable == found["one"].stable is True
     assert found["two"].determinant_sign == found["one"].determinant_sign == 1
     assert found["two"].smallest_real == pytest.approx(found["one"].smallest_real, rel=1e-8)
+
+
+def _mainsail_tangent():
+    case = load_case("mainsail", ["mesh.divisions=[8]", "solver.aero_stiffness=full"])
+    model, _ = build_aeroelastic(case)
+    r = coupled.solve_coupled(model, assess_stability=False)
+    cache = coupled._InfluenceCache()
+    st = model.structure
+    coupled.exact_factors(model, st.restraints.positions(st.mesh.nodes, r.structure.q, 1.0), cache)
+    return coupled.coupled_residual(model, 1.0, cache)(r.structure.q)[1]()
+
+
+def test_single_precision_test_of_a_large_tangent_agrees_with_the_double_one(monkeypatch):
+    # the large-mesh path (LatticeTangent of >= SINGLE_MIN_DOFS dofs) taken on a small one:
+    # its J is formed in float32 and never in float64, and its verdict is the double-precision
+    # one, the smallest eigenvalue within 1e-7 of the scale (single-precision rounding: 7e-9
+    # of the scale measured at 1024 elements)
+    from membrane_core.solve import stability
+    from membrane_core.solve.aero_tangent import LatticeTangent
+    J = _mainsail_tangent()
+    ref = assess(J.toarray())
+    formed = []
+    monkeypatch.setattr(LatticeTangent, "toarray", lambda self: formed.append(1) or np.asarray(self.toarray_single()))
+    monkeypatch.setattr(stability, "SINGLE_MIN_DOFS", 0)
+    single = assess(_mainsail_tangent())
+    assert not formed, "the double-precision tangent was formed"
+    assert ref.stable and single.stable and single.determinant_sign == ref.determinant_sign == 1
+    assert single.smallest_real != ref.smallest_real                       # the single path was taken
+    assert abs(single.smallest_real - ref.smallest_real) < 1e-7 * ref.scale
+    assert single.scale == pytest.approx(ref.scale, rel=1e-6)
+
+
+def test_single_precision_test_hands_a_near_neutral_verdict_to_double_precision(monkeypatch):
+    # every eigenvalue below SINGLE_MARGIN of the scale (here: a margin of 1, all of them) is
+    # decided in double precision: the same bits as the double-precision test
+    from membrane_core.solve import stability
+    J = _mainsail_tangent()
+    ref = assess(J.toarray())
+    monkeypatch.setattr(stability, "SINGLE_MIN_DOFS", 0)
+    monkeypatch.setattr(stability, "SINGLE_MARGIN", 1.0)
+    again = assess(_mainsail_tangent())
+    assert again.smallest == ref.smallest and again.determinant_sign == ref.determinant_sign

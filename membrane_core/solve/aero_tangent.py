@@ -276,6 +276,25 @@ class LatticeTangent:
             self._dense = J
         return self._dense
 
+    def toarray_single(self) -> np.ndarray | None:
+        """J (k, k) in single precision, Fortran-ordered, formed as toarray() does but with
+        A's single-precision LU (vlm.Factors.single) and float32 arrays throughout: half the
+        memory and about half the time of the double-precision J (the stability test's
+        large-mesh path, stability.SINGLE_MIN_DOFS). None when the factors offer no single
+        copy (pivots spread beyond vlm.SINGLE_PIVOT_RATIO). Not cached."""
+        single = self.factors.single() if hasattr(self.factors, "single") else None
+        if single is None:
+            return None
+        m, k = self.B.shape
+        with dense_threads(float(m) * m * k):
+            X = scipy.linalg.lu_solve(single, self.B.astype(np.float32).toarray(order="F"), check_finite=False,
+                                      overwrite_b=True)
+        J = self.K.astype(np.float32).toarray(order="F")
+        D = self.D.astype(np.float32)
+        for c in range(0, k, self.DENSE_BLOCK):
+            J[:, c:c + self.DENSE_BLOCK] -= D @ X[:, c:c + self.DENSE_BLOCK]
+        return J
+
     def __array__(self, dtype=None, copy=None):
         return self.toarray() if dtype is None else self.toarray().astype(dtype)
 

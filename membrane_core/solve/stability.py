@@ -42,6 +42,17 @@ EIGENVALUES = 6  # how many eigenvalues nearest zero are taken
 # 24.6-26.3 s, 1538-1541 MB before, alternated runs). 8000 dofs keeps the dense arrays
 # (J, A^-1 B) near 1 GB.
 WOODBURY_MIN_DOFS = 8000
+# A LatticeTangent of at least SINGLE_MIN_DOFS (up to WOODBURY_MIN_DOFS) is tested first in
+# single precision (LatticeTangent.toarray_single, _single): its A^-1 B, dense LU and solves
+# take about half the time. The single-precision tangent moves the eigenvalues near zero by
+# about 1e-8 of the scale (mean |diag K|; measured on the built-in mainsail at 1024
+# elements: smallest 22.57 against 22.55 N/m, scale 2.4e6 N/m), so its verdict is taken
+# only for a stable equilibrium whose smallest eigenvalue is above SINGLE_MARGIN of the
+# scale, 100 times that error; an unstable, near-neutral or unconverged one is decided in
+# double precision, so every loss of stability (a fold, luffing) is found as before.
+SINGLE_MIN_DOFS = 1000
+SINGLE_MARGIN = 1e-6
+SINGLE_ARPACK_TOL = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +112,13 @@ def assess(K) -> Stability | None:
 
 def _assess(K) -> Stability:
     n = K.shape[0]
+    if hasattr(K, "toarray_single") and SINGLE_MIN_DOFS <= n <= WOODBURY_MIN_DOFS:
+        J = K.toarray_single()
+        if J is not None:
+            found = _single(J)
+            del J
+            if found is not None:
+                return found
     woodbury = None
     if hasattr(K, "woodbury") and n > WOODBURY_MIN_DOFS:
         # a large tangent kept in parts (solve/aero_tangent.LatticeTangent): solves without
@@ -133,21 +151,60 @@ def _assess(K) -> Stability:
         # and a C-ordered difference were two more n x n arrays: 0.6 GB at 6241 dofs)
         A = np.array(K, dtype=float, order="F", copy=True)
         A[np.diag_indices(n)] -= shift
-        lu = lu_factor(A, overwrite_a=True)
-        d = np.diag(lu[0])
-        det_sign = int((-1) ** np.sum(lu[1] != np.arange(n)) * np.prod(np.sign(d)))
-        op = spla.LinearOperator((n, n), matvec=lambda b: sla.lu_solve(lu, b, check_finite=False), dtype=float)
+        op, det_sign = _dense_inverse(A)
     k = min(EIGENVALUES, n - 2)
     if k < 1:
         w = np.linalg.eigvals(K.toarray() if sp.issparse(K) or woodbury is not None else np.asarray(K, float))
     else:
-        # eigenvalues mu of (K - shift)^-1 largest in modulus <-> eigenvalues of K nearest the shift
-        # a fixed start vector: ARPACK's default is random, and every process (a sweep's
-        # dask workers, the FMU's worker) must return the same bits for the same tangent
-        mu = spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=1e-8,
-                       v0=np.full(n, 1.0 / np.sqrt(n)))
-        w = shift + 1.0 / mu
+        w = shift + 1.0 / _nearest(op, n, k, tol=1e-8)
+    return _verdict(w, scale, det_sign)
+
+
+def _dense_inverse(A: np.ndarray):
+    """(operator b -> A^-1 b, sign of det A) from A's LU, factored in place (A is lost); the
+    operator works in A's precision and returns float64."""
+    n = A.shape[0]
+    lu = lu_factor(A, overwrite_a=True)
+    d = np.diag(lu[0])
+    det_sign = int((-1) ** np.sum(lu[1] != np.arange(n)) * np.prod(np.sign(d)))
+    dtype = A.dtype
+    op = spla.LinearOperator((n, n), dtype=float,
+                             matvec=lambda b: sla.lu_solve(lu, np.asarray(b, dtype), check_finite=False).astype(float))
+    return op, det_sign
+
+
+def _nearest(op, n: int, k: int, tol: float) -> np.ndarray:
+    """The k eigenvalues mu of op = (K - shift)^-1 largest in modulus (those of K nearest the
+    shift). A fixed start vector: ARPACK's default is random, and every process (a sweep's
+    dask workers, the FMU's worker) must return the same bits for the same tangent."""
+    return spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=tol,
+                     v0=np.full(n, 1.0 / np.sqrt(n)))
+
+
+def _verdict(w: np.ndarray, scale: float, det_sign: int) -> Stability:
     smallest = complex(w[np.argmin(w.real)])
     negative = int(np.sum(w.real < 0))
     stable = bool(smallest.real > NEUTRAL * scale and det_sign > 0)
     return Stability(stable=stable, smallest=smallest, scale=scale, negative=negative, determinant_sign=det_sign)
+
+
+def _single(J: np.ndarray) -> Stability | None:
+    """The test on the single-precision tangent J (float32, Fortran-ordered; factored in
+    place). Accepted only when it finds the equilibrium stable with its smallest eigenvalue
+    above SINGLE_MARGIN of the scale; None otherwise (not converged, unstable or near
+    neutral), and the caller decides in double precision."""
+    n = J.shape[0]
+    scale = float(np.abs(np.diag(J)).astype(float).mean()) or 1.0
+    shift = -1e-9 * scale
+    J[np.diag_indices(n)] -= np.float32(shift)
+    op, det_sign = _dense_inverse(J)
+    try:
+        # ARPACK's tolerance on mu: 1e-6, where single-precision rounding of the operator
+        # (about 1e-7 of its output) still lets the Ritz values converge
+        w = shift + 1.0 / _nearest(op, n, min(EIGENVALUES, n - 2), tol=SINGLE_ARPACK_TOL)
+    except spla.ArpackNoConvergence:
+        return None
+    found = _verdict(w, scale, det_sign)
+    if not found.stable or found.smallest_real <= SINGLE_MARGIN * scale:
+        return None
+    return found
