@@ -9,8 +9,10 @@ and one measurement cannot warm the next.
 1. instantiate + initialise: FMU2Slave instantiate .. exitInitializationMode (the first,
    cold equilibrium) in a fresh process, with the on-disk numba cache as found (normally
    warm) and with an empty cache (XDG_CACHE_HOME pointed at an empty folder);
-2. the first doStep after initialisation (AWA +1 deg) and the median warm doStep over
-   alternating AWA -1/+1 deg changes;
+2. the first doStep after initialisation (AWA +1 deg: inputs not seen before) and the
+   median warm doStep over alternating AWA -1/+1 deg changes (each returns to the inputs
+   of the equilibrium before the last, which the FMU's predictor starts from: no Newton
+   iteration; the residual check and the stability test remain);
 3. FMI-layer overhead: each warm doStep (setReal + doStep + getReal of all outputs) is
    paired with the same step taken in this process by membrane_core.fmi.step on a model
    of its own (same inputs, same warm start, the code the solver worker runs), so the
