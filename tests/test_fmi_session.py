@@ -175,14 +175,14 @@ def test_separated_output_follows_the_strips(model):
         assert v["drive_total"] < v["drive"]
 
 
-def test_steps_along_a_ramp_start_from_the_secant_and_reach_the_same_equilibrium(model):
-    # AWA 35 -> 36 -> 37 -> 38: from the third step on the start is extrapolated from the
-    # last two equilibria (cosim.secant_start); the outputs are those of a plain warm start
-    # to the solver's tolerance, and the predicted steps take fewer Newton iterations
+def _steps_with_and_without_the_predictor(model, awas):
+    """Newton iterations of FMU steps through `awas`, by `model` (the predictor on) and by a
+    fresh model of the same case stepped without it (the warm start alone); every step's
+    outputs agree to the solver's tolerance."""
     plain_model = fmi.load_model(Path(model.base.source).parent)
     assert fmi.initialise(plain_model).status == "ok"
     predicted, plain = [], []
-    for awa in (36.0, 37.0, 38.0):
+    for awa in awas:
         model.values["AWA"] = plain_model.values["AWA"] = awa
         assert fmi.step(model).status == "ok"
         plain_model.before = None                  # never a predictor: the warm start alone
@@ -191,6 +191,14 @@ def test_steps_along_a_ramp_start_from_the_secant_and_reach_the_same_equilibrium
         plain.append(plain_model.values["iterations"])
         for key in ("lift", "drag", "drive", "clew.Fx", "stress_max"):
             assert model.values[key] == pytest.approx(plain_model.values[key], rel=1e-6), key
+    return predicted, plain
+
+
+def test_steps_along_a_ramp_start_from_the_secant_and_reach_the_same_equilibrium(model):
+    # AWA 35 -> 36 -> 37 -> 38: from the third step on the start is extrapolated from the
+    # last two equilibria (cosim.secant_start); the outputs are those of a plain warm start
+    # to the solver's tolerance, and the predicted steps take fewer Newton iterations
+    predicted, plain = _steps_with_and_without_the_predictor(model, (36.0, 37.0, 38.0))
     assert predicted[0] == plain[0]                # the first step has one equilibrium behind it
     assert sum(predicted[1:]) < sum(plain[1:])
 
@@ -215,18 +223,7 @@ def test_a_step_back_starts_from_the_equilibrium_before_and_reaches_the_same_out
     # AWA 35 -> 36 -> 35 -> 35.5: the step back to 35 starts from the equilibrium already
     # found there, the step to 35.5 from halfway between the last two; the outputs are
     # those of a plain warm start to the solver's tolerance, with fewer Newton iterations
-    plain_model = fmi.load_model(Path(model.base.source).parent)
-    assert fmi.initialise(plain_model).status == "ok"
-    predicted, plain = [], []
-    for awa in (36.0, 35.0, 35.5):
-        model.values["AWA"] = plain_model.values["AWA"] = awa
-        assert fmi.step(model).status == "ok"
-        plain_model.before = None                  # never a predictor: the warm start alone
-        assert fmi.step(plain_model).status == "ok"
-        predicted.append(model.values["iterations"])
-        plain.append(plain_model.values["iterations"])
-        for key in ("lift", "drag", "drive", "clew.Fx", "stress_max"):
-            assert model.values[key] == pytest.approx(plain_model.values[key], rel=1e-6), key
+    predicted, plain = _steps_with_and_without_the_predictor(model, (36.0, 35.0, 35.5))
     assert predicted[0] == plain[0]                # the first step has one equilibrium behind it
     assert predicted[1] < plain[1] and predicted[2] < plain[2], (predicted, plain)
 
