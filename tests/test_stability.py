@@ -177,13 +177,26 @@ def test_single_precision_test_of_a_large_tangent_agrees_with_the_double_one(mon
     assert single.scale == pytest.approx(ref.scale, rel=1e-6)
 
 
-def test_single_precision_test_hands_a_near_neutral_verdict_to_double_precision(monkeypatch):
-    # every eigenvalue below SINGLE_MARGIN of the scale (here: a margin of 1, all of them) is
-    # decided in double precision: the same bits as the double-precision test
+@pytest.mark.parametrize("doubt", ["near neutral", "not converged"])
+def test_single_precision_test_hands_a_doubtful_verdict_to_double_precision(monkeypatch, doubt):
+    # a smallest eigenvalue below SINGLE_MARGIN of the scale (here: a margin of 1, every
+    # eigenvalue), or Arnoldi not converged in single precision (made to fail here: on these
+    # tangents it converges in a few restarts), is decided in double precision: the same
+    # bits as the double-precision test
+    import scipy.sparse.linalg as spla
     from membrane_core.solve import stability
     J = _mainsail_tangent()
     ref = assess(J.toarray())
     monkeypatch.setattr(stability, "SINGLE_MIN_DOFS", 0)
-    monkeypatch.setattr(stability, "SINGLE_MARGIN", 1.0)
+    if doubt == "near neutral":
+        monkeypatch.setattr(stability, "SINGLE_MARGIN", 1.0)
+    else:
+        nearest = stability._nearest
+
+        def failing(op, n, k, tol, maxiter=None):
+            if maxiter == stability.SINGLE_ARPACK_RESTARTS:
+                raise spla.ArpackNoConvergence("no convergence (forced)", np.array([]), np.array([]))
+            return nearest(op, n, k, tol, maxiter)
+        monkeypatch.setattr(stability, "_nearest", failing)
     again = assess(_mainsail_tangent())
     assert again.smallest == ref.smallest and again.determinant_sign == ref.determinant_sign

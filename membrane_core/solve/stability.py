@@ -53,6 +53,7 @@ WOODBURY_MIN_DOFS = 8000
 SINGLE_MIN_DOFS = 1000
 SINGLE_MARGIN = 1e-6
 SINGLE_ARPACK_TOL = 1e-6
+SINGLE_ARPACK_RESTARTS = 100
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,11 +174,12 @@ def _dense_inverse(A: np.ndarray):
     return op, det_sign
 
 
-def _nearest(op, n: int, k: int, tol: float) -> np.ndarray:
+def _nearest(op, n: int, k: int, tol: float, maxiter: int | None = None) -> np.ndarray:
     """The k eigenvalues mu of op = (K - shift)^-1 largest in modulus (those of K nearest the
-    shift). A fixed start vector: ARPACK's default is random, and every process (a sweep's
-    dask workers, the FMU's worker) must return the same bits for the same tangent."""
-    return spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=50 * n, tol=tol,
+    shift); maxiter: ARPACK's restarts (default 50 n). A fixed start vector: ARPACK's default
+    is random, and every process (a sweep's dask workers, the FMU's worker) must return the
+    same bits for the same tangent."""
+    return spla.eigs(op, k=k, which="LM", return_eigenvectors=False, maxiter=maxiter or 50 * n, tol=tol,
                      v0=np.full(n, 1.0 / np.sqrt(n)))
 
 
@@ -200,8 +202,11 @@ def _single(J: np.ndarray) -> Stability | None:
     op, det_sign = _dense_inverse(J)
     try:
         # ARPACK's tolerance on mu: 1e-6, where single-precision rounding of the operator
-        # (about 1e-7 of its output) still lets the Ritz values converge
-        w = shift + 1.0 / _nearest(op, n, min(EIGENVALUES, n - 2), tol=SINGLE_ARPACK_TOL)
+        # (about 1e-7 of its output) still lets the Ritz values converge; a few restarts
+        # suffice (30 solves at 1024 elements, as in double precision), and a run that
+        # needs more than SINGLE_ARPACK_RESTARTS goes to double precision
+        w = shift + 1.0 / _nearest(op, n, min(EIGENVALUES, n - 2), tol=SINGLE_ARPACK_TOL,
+                                   maxiter=SINGLE_ARPACK_RESTARTS)
     except spla.ArpackNoConvergence:
         return None
     found = _verdict(w, scale, det_sign)
