@@ -92,19 +92,20 @@ def test_fold_extrapolation_recovers_a_square_root_fold():
     assert fold_ahead(path[:1], 1.0) == ""
 
 
-@pytest.mark.slow
-def test_mainsail_below_its_fold_reports_luffing_quickly():
-    # 400 elements: stable down to AWA 21 deg (smallest eigenvalue 13 N/m); the drawing
-    # branch ends in a fold near 20.3 deg (docs/benchmarks.md). Below it the solve must say
-    # "luffing" instead of spending 866-879 iterations on halved load steps (measured now:
-    # 455 at 20 deg, the fold extrapolated to load factor 0.8385)
-    case = load_case("mainsail", ["mesh.divisions=[20]"])
-    r21 = solve(replace(case, flow=replace(case.flow, awa_deg=21.0)))
-    assert r21.converged and r21.stable
-    for awa in (20.0, 18.0):
-        r = solve(replace(case, flow=replace(case.flow, awa_deg=awa)), x0=r21.nodes, warm_iterations=20)
+def test_flat_cut_mainsail_below_its_fold_reports_luffing_quickly():
+    # The built-in mainsail cut flat (its [design] stripes left out), 400 elements: the
+    # smallest eigenvalue falls 33.8 / 17.6 / 6.3 / 1.7 N/m at AWA 25 / 20 / 18 / 17 deg,
+    # and below about 16.5 deg the drawing branch has ended (a fold). Below it the solve must
+    # say "luffing" after a few dozen iterations (measured 13 and 20 at 16 and 14 deg),
+    # not spend hundreds on halved load steps. (The moulded sail holds on to AWA 11 deg and
+    # at 9 deg fails without a fold: docs/guide.md.)
+    case = replace(load_case("mainsail", ["mesh.divisions=[20]"]), design=None)
+    r18 = solve(replace(case, flow=replace(case.flow, awa_deg=18.0)))
+    assert r18.converged and r18.stable and 0.0 < r18.smallest_eigenvalue < 20.0
+    for awa in (16.0, 14.0):
+        r = solve(replace(case, flow=replace(case.flow, awa_deg=awa)), x0=r18.nodes, warm_iterations=20)
         assert r.status == "luffing", r.reason
-        assert r.iterations < 0.6 * 870, r.iterations
+        assert r.iterations < 100, r.iterations
         assert r.reason.startswith("luffing: no stable equilibrium")
 
 
