@@ -9,7 +9,7 @@ import numpy as np
 from .aero import vlm
 from .aero.kernels import one_blas_thread
 from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
-from .solve.coupled import AeroelasticModel, CoupledResult, solve_coupled
+from .solve.coupled import AeroelasticModel, CoupledResult, forget_verdicts, solve_coupled
 from .aero.flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
 from .io.mesh import MeshError, element_areas
 from .io.transfer import interpolate
@@ -241,8 +241,10 @@ def _without_flow(case: Case) -> str:
 
 
 def clear_model_cache() -> None:
-    """Forget the cached models (the next build starts from the case)."""
+    """Forget the cached models (the next build starts from the case) and the stability
+    verdicts kept with them (coupled.known_verdict)."""
     _MODELS.clear()
+    forget_verdicts()
 
 
 def _cached(key: str, build):

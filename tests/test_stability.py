@@ -201,3 +201,49 @@ def test_single_precision_test_hands_a_doubtful_verdict_to_double_precision(monk
         monkeypatch.setattr(stability, "_nearest", failing)
     again = assess(_mainsail_tangent())
     assert again.smallest == ref.smallest and again.determinant_sign == ref.determinant_sign
+
+
+def test_a_step_back_to_the_equilibrium_before_takes_that_equilibriums_verdict(monkeypatch):
+    # AWA 35 -> 36 -> 35 through the co-simulation layer: the step back starts at the
+    # equilibrium found for 35 and accepts it as it stands (0 iterations); its stability is
+    # the verdict found there, not a second test of the same tangent. Reference: the test
+    # run afresh on that state once the verdicts are forgotten.
+    from membrane_core import analysis, cosim
+    analysis.clear_model_cache()
+    case = load_case("mainsail", ["mesh.divisions=[8]"])
+    tests = []
+    real = coupled.equilibrium_stability
+    monkeypatch.setattr(coupled, "equilibrium_stability", lambda *a, **k: tests.append(1) or real(*a, **k))
+    a = cosim.default_inputs(case)
+    b = cosim.Inputs(AWS=a.AWS, AWA=a.AWA + 1.0)
+    first = cosim.equilibrium(case, a, None, None)
+    ahead = cosim.equilibrium(case, b, a, first.nodes)
+    assert first.converged and ahead.converged and len(tests) == 2
+    back = cosim.equilibrium(case, a, b, ahead.nodes, before=(a, first.nodes))
+    assert back.converged and back.iterations == 0 and len(tests) == 2
+    assert back.stable is first.stable is True
+    assert back.smallest_eigenvalue == first.smallest_eigenvalue != ahead.smallest_eigenvalue
+    analysis.clear_model_cache()
+    again = cosim.equilibrium(case, a, b, ahead.nodes, before=(a, first.nodes))
+    assert again.iterations == 0 and len(tests) == 3
+    assert again.smallest_eigenvalue == pytest.approx(back.smallest_eigenvalue, rel=1e-9)
+
+
+def test_a_verdict_is_taken_only_for_the_same_state_of_the_same_model():
+    from membrane_core import analysis
+    analysis.clear_model_cache()
+    case = load_case("mainsail", ["mesh.divisions=[8]"])
+    model, _ = build_aeroelastic(case)
+    r = coupled.solve_coupled(model)
+    q = r.structure.q
+    found = coupled.known_verdict(model, q)
+    assert found is not None and found.smallest_real == r.structure.smallest_eigenvalue
+    assert coupled.known_verdict(model, q * (1.0 + 1e-13)) is found      # rounding of x <-> q
+    assert coupled.known_verdict(model, q * (1.0 + 1e-9)) is None        # another state
+    assert coupled.known_verdict(replace(model, rho=1.1 * model.rho), q) is None
+    assert coupled.known_verdict(replace(model, aero_stiffness="none"), q) is None
+    other, _ = build_aeroelastic(replace(case, flow=replace(case.flow, awa_deg=case.flow.awa_deg + 1.0)))
+    assert other.structure is model.structure                             # the same cached structure
+    assert coupled.known_verdict(other, q) is None                        # in another wind
+    analysis.clear_model_cache()
+    assert coupled.known_verdict(model, q) is None

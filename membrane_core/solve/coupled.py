@@ -315,6 +315,52 @@ def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: _Influe
     return assess(K)
 
 
+# The verdicts of the last few equilibria tested (model parts, q, Stability). A solve that
+# accepts its start as it stands (0 iterations) at one of them - a co-simulation step back
+# to the inputs of the equilibrium before (cosim.secant_start) - takes its verdict instead of
+# testing the same tangent again (at 1024 elements the test is half of such a step).
+# Cleared with analysis.clear_model_cache.
+_VERDICTS: list[tuple] = []
+VERDICTS_KEPT = 4
+VERDICT_MATCH = 1e-12   # the same state: |q - q_tested| within this of |q_tested| (rounding of x <-> q)
+
+
+def _same_parts(model: AeroelasticModel, other: AeroelasticModel) -> bool:
+    """The tangent of `model` and of `other` is the same function of q: the same structure,
+    lattice topology and quarter-chord map, onset, density and tangent kind (a relaxed
+    wake is never matched)."""
+    a, b = model.lattice, other.lattice
+    if model.structure is not other.structure or a.seg_nodes is not b.seg_nodes or a.kind != b.kind \
+            or a.mirrors != b.mirrors or a.wake is not None or b.wake is not None:
+        return False
+    if model.onset != other.onset or model.rho != other.rho or model.aero_stiffness != other.aero_stiffness:
+        return False
+    if (a.node_map is None) != (b.node_map is None):
+        return False
+    return a.node_map is None or all(np.array_equal(getattr(a.node_map, k), getattr(b.node_map, k))
+                                     for k in ("data", "indices", "indptr"))
+
+
+def known_verdict(model: AeroelasticModel, q: np.ndarray) -> Stability | None:
+    """The stability found earlier for this state of this model (_VERDICTS), or None."""
+    for other, q_tested, stab in _VERDICTS:
+        if q.shape == q_tested.shape and _same_parts(model, other) and \
+                np.linalg.norm(q - q_tested) <= VERDICT_MATCH * max(np.linalg.norm(q_tested), 1e-300):
+            return stab
+    return None
+
+
+def _remember_verdict(model: AeroelasticModel, q: np.ndarray, stab: Stability) -> None:
+    if model.lattice.wake is not None:
+        return
+    _VERDICTS.insert(0, (model, np.array(q, copy=True), stab))
+    del _VERDICTS[VERDICTS_KEPT:]
+
+
+def forget_verdicts() -> None:
+    _VERDICTS.clear()
+
+
 def _loaded(model: AeroelasticModel, sol: vlm.VLMSolution) -> bool:
     """The lattice carries more than 1e-3 of the dynamic-pressure force q S (the force floor
     of the convergence test): not the unloaded flat sheet."""
@@ -468,8 +514,13 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     converged = bool(res.converged and lam >= 1.0)
     status = "converged" if converged else "luffing" if fold else "not_converged"
     x = rmap.positions(x_ref, q if converged else res.q, lam if converged else min(1.0, lam + dlam))
-    stab = equilibrium_stability(model, q, cache) if converged and assess_stability and model.assess_stability \
-        else None
+    stab = None
+    if converged and assess_stability and model.assess_stability:
+        stab = known_verdict(model, q) if iterations == 0 else None
+        if stab is None:
+            stab = equilibrium_stability(model, q, cache)
+            if stab is not None:
+                _remember_verdict(model, q, stab)
     if converged:
         reason = unstable_reason(stab, res.reason)
     elif fold:
