@@ -1,7 +1,8 @@
 """MembraneWing.fmu driven by fmpy: start-up, step times, FMI-layer overhead, a 100-step
 co-simulation and resident memory over a long run.
 
-Meshes: the built-in mainsail (divisions = [40]) and a small copy (divisions = [6]).
+Meshes: the built-in mainsail (divisions = [40]) and a small copy (divisions = [6]);
+--divisions adds copies of other sizes to sections 1-3.
 Each measurement runs in its own Python process (this script re-invoked with --worker),
 so imports, the FMU's solver-worker start-up and the numba kernel-cache load are counted
 and one measurement cannot warm the next.
@@ -21,7 +22,7 @@ and one measurement cannot warm the next.
 5. VmRSS of the master process and of the solver worker after 100 and 2000 steps on the
    small mesh.
 
-    python benchmarks/bench_fmu.py [--quick] [--memory-steps 2000] [--repeats 3]
+    python benchmarks/bench_fmu.py [--quick] [--memory-steps 2000] [--repeats 3] [--divisions 20 32]
 """
 from __future__ import annotations
 
@@ -322,6 +323,9 @@ def main() -> None:
     ap.add_argument("--warm-steps", type=int, default=12, help="warm +-1 deg steps (default 12)")
     ap.add_argument("--sim-steps", type=int, default=100, help="simulate_fmu communication steps (default 100)")
     ap.add_argument("--memory-steps", type=int, default=2000, help="steps of the memory run (default 2000)")
+    ap.add_argument("--divisions", type=int, nargs="*", default=[],
+                    help="more copies of the mainsail with these divisions, in sections 1-3 (e.g. 20 32: "
+                         "the 400- and 1024-element meshes)")
     args = ap.parse_args()
     if args.worker:
         print(json.dumps(WORKERS[args.worker](args)))
@@ -336,13 +340,18 @@ def main() -> None:
     text = MAINSAIL.read_text()
     assert "divisions = [40]" in text
     small_case.write_text(text.replace("divisions = [40]", "divisions = [6]"))
+    cases = [("mainsail", "mainsail"), ("small", str(small_case))]
+    for d in args.divisions:
+        copy = tmp / f"mainsail-d{d}.toml"
+        copy.write_text(text.replace("divisions = [40]", f"divisions = [{d}]"))
+        cases.append((f"d{d}", str(copy)))
     meshes = {}
-    for label, case in (("mainsail", "mainsail"), ("small", str(small_case))):
+    for label, case in cases:
         t0 = time.perf_counter()
         path = build(case, tmp / f"MembraneWing-{label}.fmu")
         meshes[label] = {"fmu": path, "build_s": time.perf_counter() - t0}
     from membrane_core.io.case import build_mesh, load_case
-    for label, case in (("mainsail", "mainsail"), ("small", str(small_case))):
+    for label, case in cases:
         m = build_mesh(load_case(case))
         meshes[label].update(nodes=m.n_nodes, elements=m.n_elements)
 
@@ -388,7 +397,7 @@ def main() -> None:
           f"{'drive diff':>10} | {'null step':>9}   (/1thr: NUMBA_NUM_THREADS=OPENBLAS_NUM_THREADS=1)")
     steps = {}
     single = {**os.environ, "NUMBA_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    for label, env in [(k, None) for k in meshes] + [(f"{k}/1thr", single) for k in meshes]:
+    for label, env in [(k, None) for k in meshes] + [(f"{k}/1thr", single) for k in list(meshes)[:2]]:
         m = meshes[label.split("/")[0]]
         r = run_worker("steps", m["fmu"], args, env=env)
         steps[label] = r
@@ -407,7 +416,7 @@ def main() -> None:
     print(f"{'mesh':>8} | {'wall':>7} {'to init':>7} {'stepping':>8} {'per step':>8} {'max step':>8} | "
           f"{'iter':>4} {'converged':>9} | {'drive 0 -> end':>16}")
     sims = {}
-    for label, m in meshes.items():
+    for label, m in list(meshes.items())[:2]:      # the default and the small mesh
         r = run_worker("sim", m["fmu"], args)
         sims[label] = r
         print(f"{label:>8} | {r['wall']:>6.1f}s {r['before_steps']:>6.2f}s {r['stepping']:>7.1f}s "
