@@ -210,6 +210,45 @@ def test_newton_chord_step_that_fails_its_line_search_falls_back_to_a_fresh_tang
     assert len(formed) == res.iterations and len(uses) > len(formed)   # every chord tried was refused
 
 
+def _stiff_and_soft(q):
+    """r = [30 (a - b^2), b - 1] (root (1, 1)): from (0, 0) the full Newton step moves b to
+    1 and raises the stiff residual thirtyfold, and the next step is exact - the pattern
+    of a warm membrane step, whose in-plane forces overshoot when the sheet moves."""
+    a, b = q
+    return np.array([30.0 * (a - b * b), b - 1.0]), np.array([[30.0, -60.0 * b], [0.0, 1.0]]), 1.0
+
+
+def _arctan(q):
+    """r = arctan q (root 0): from 3 the full Newton step lands at -9.5, from where plain
+    Newton diverges."""
+    return np.arctan(q), np.array([[1.0 / (1.0 + q[0] ** 2)]]), 1.0
+
+
+@pytest.mark.parametrize("merit", ["correction", "residual"])
+def test_newton_watchdog_takes_a_full_step_that_pays_off_and_undoes_one_that_does_not(merit):
+    # watchdog=1: a full step the line search refuses is taken once anyway, and kept only when
+    # the next step beats the iterate before it. Reference: the roots (1, 1) and 0, and Newton
+    # with the line search alone
+    plain = newton(_stiff_and_soft, np.zeros(2), tol=1e-12, merit=merit)
+    watched = newton(_stiff_and_soft, np.zeros(2), tol=1e-12, merit=merit, watchdog=1)
+    assert plain.converged and watched.converged
+    np.testing.assert_allclose(watched.q, [1.0, 1.0], atol=1e-12)
+    assert watched.iterations == 2 < plain.iterations
+    assert watched.residual_history[1] == pytest.approx(30.0 * watched.residual_history[0])  # taken on trust
+    plain = newton(_arctan, np.array([3.0]), tol=1e-12, merit=merit)
+    watched = newton(_arctan, np.array([3.0]), tol=1e-12, merit=merit, watchdog=1)
+    assert plain.converged and watched.converged and abs(watched.q[0]) < 1e-12
+    # the full step and the one after it are spent, then Newton goes on from 3 as without it
+    assert watched.iterations == plain.iterations + 2
+    assert watched.residual_history[1] > watched.residual_history[0]
+    assert watched.residual_history[2:] == plain.residual_history
+
+
+def test_newton_watchdog_that_runs_out_of_iterations_returns_the_better_iterate():
+    res = newton(_arctan, np.array([3.0]), tol=1e-12, max_iter=1, watchdog=1)
+    assert not res.converged and res.q[0] == 3.0
+
+
 def test_chord_tail_of_a_warm_coupled_step_gives_the_fresh_tangent_answer(monkeypatch):
     # the coupled solve's tail (coupled.CHORD_TAIL): a warm +1 deg step of the mainsail takes
     # its last step with the tangent of the step before; against fresh tangents throughout:

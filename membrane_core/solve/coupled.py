@@ -56,6 +56,7 @@ log = logging.getLogger(__name__)
 LAGGED_OUTER = 12  # frozen-lattice outer iterations (true lattice solves) of a start at the full load
 PREDICTED_BUDGET = 8  # Newton iterations of a predicted start (a co-simulation step takes 2-4 from it)
 FOLD_BUDGET = 20  # Newton iterations per ramp step once the smallest eigenvalue is falling
+WATCHDOG = 1  # full Newton steps a plain-Newton solve may take once against its line search (newton watchdog)
 CHORD_TAIL = 100.0  # within this factor of the tolerance, after a quadratic step, Newton's last
 #                     step reuses the tangent and factorisation it has (newton chord_below)
 
@@ -476,7 +477,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
         if res is None:
             res = newton(coupled_residual(model, target, cache), q, tol=st.tolerance, max_iter=max_iter,
                          line_search=st.line_search, regularization=regularization, mode_namer=namer,
-                         merit=merit, chord_below=CHORD_TAIL * st.tolerance)
+                         merit=merit, chord_below=CHORD_TAIL * st.tolerance, watchdog=WATCHDOG)
             iterations += res.iterations
             history.extend(res.residual_history if not history else res.residual_history[1:])
         if res.converged:

@@ -131,11 +131,15 @@ def _evaluate(fun, q):
     return np.asarray(r, float), K, ref
 
 
+def _relative(n: float, ref, f_ref: float) -> float:
+    return n / (float(ref) if ref is not None and ref > 0 else f_ref)
+
+
 def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8, max_iter: int = 50,
            line_search: bool = True, regularization: float = 0.0,
            mode_namer: Callable[[np.ndarray], str] | None = None,
            armijo: float = 1e-4, min_step: float = 1.0 / 256, merit: str = "residual",
-           chord_below: float = 0.0) -> NewtonResult:
+           chord_below: float = 0.0, watchdog: int = 0) -> NewtonResult:
     """Solve r(q) = 0.
 
     residual_and_tangent(q) -> (r (ndof,), K (ndof, ndof) sparse or dense[, f_ref float]).
@@ -149,6 +153,10 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     its factorisation (a chord step: no tangent formed, no LU) instead of forming a new one;
     a chord step that contracts less returns to fresh tangents. 0 (default): every step
     forms its tangent. The convergence test stays on the true residual.
+    watchdog: how many times a full step that fails the line search's test may be taken
+    anyway (plain Newton only, no regularisation). The next step must then bring the
+    relative residual below that of the iterate before the full step, else Newton returns
+    to that iterate and searches along its direction as usual (WATCHDOG below).
     Never raises for non-convergence: returns a NewtonResult whose reason says why.
     """
     q = np.array(q0, float)
@@ -161,6 +169,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     c = float(regularization)
     it = 0
     solve, K_used, chord_ok = None, None, True     # the last factorisation and its tangent
+    watch, watch_left = None, int(watchdog)        # (q, r, K, norm, f_ref) before a full step taken on trust
 
     def result(ok: bool, reason: str) -> NewtonResult:
         return NewtonResult(q=q, converged=ok, status="converged" if ok else "not_converged", reason=reason,
@@ -173,6 +182,8 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
         if norm <= tol * f_ref:
             return result(True, f"relative force residual {norm / f_ref:.2e} <= {tol:g} after {it} iterations")
         if it >= max_iter:
+            if watch is not None and watch[3] / watch[4] < norm / f_ref:
+                q, r, K, norm, f_ref = watch       # the better of the last two iterates
             return result(False, f"not converged in {max_iter} iterations: relative force residual "
                                  f"{norm / f_ref:.2e} > tolerance {tol:g}")
         it += 1
@@ -235,9 +246,24 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             elif not line_search or n_try**2 <= (1.0 - 2.0 * armijo * alpha) * norm**2:
                 accepted = True
                 break
+            if alpha == 1.0 and watch_left > 0 and watch is None and not chord and c == 0.0 \
+                    and np.isfinite(n_try):
+                watch, watch_left, accepted = (q, r, K_step, norm, f_ref), watch_left - 1, True
+                break
             alpha *= 0.5
             if alpha < min_step:
                 break
+        if watch is not None and watch[0] is not q and (not accepted or _relative(n_try, ref_try, f_ref)
+                                                          >= (1.0 - armijo) * watch[3] / watch[4]):
+            # the step after the full one taken on trust did not beat the iterate before it:
+            # back to that iterate, whose direction is searched as usual
+            q, r, K, norm, f_ref = watch
+            watch, solve, chord_ok = None, None, True
+            history.append(norm / f_ref)
+            log.debug("newton: watchdog step undone at iteration %d", it)
+            continue
+        if watch is not None and watch[0] is not q:
+            watch = None                           # the full step paid off
         if not accepted and chord:
             chord_ok = False       # the old tangent no longer serves: a fresh one, from the same iterate
             it -= 1
