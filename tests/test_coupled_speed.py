@@ -247,6 +247,7 @@ def test_newton_watchdog_takes_a_full_step_that_pays_off_and_undoes_one_that_doe
 def test_newton_watchdog_that_runs_out_of_iterations_returns_the_better_iterate():
     res = newton(_arctan, np.array([3.0]), tol=1e-12, max_iter=1, watchdog=1)
     assert not res.converged and res.q[0] == 3.0
+    assert res.residual == pytest.approx(np.arctan(3.0)) == res.residual_history[0]
 
 
 def test_chord_tail_of_a_warm_coupled_step_gives_the_fresh_tangent_answer(monkeypatch):

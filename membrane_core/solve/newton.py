@@ -156,7 +156,8 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
     watchdog: how many times a full step that fails the line search's test may be taken
     anyway (plain Newton only, no regularisation). The next step must then bring the
     relative residual below that of the iterate before the full step, else Newton returns
-    to that iterate and searches along its direction as usual (WATCHDOG below).
+    to that iterate and searches along its direction as usual (the coupled solve passes
+    coupled.WATCHDOG = 1; docs/coupled.md "Globalisation").
     Never raises for non-convergence: returns a NewtonResult whose reason says why.
     """
     q = np.array(q0, float)
@@ -184,6 +185,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
         if it >= max_iter:
             if watch is not None and watch[3] / watch[4] < norm / f_ref:
                 q, r, K, norm, f_ref = watch       # the better of the last two iterates
+                history.append(norm / f_ref)
             return result(False, f"not converged in {max_iter} iterations: relative force residual "
                                  f"{norm / f_ref:.2e} > tolerance {tol:g}")
         it += 1
