@@ -119,14 +119,7 @@ def worker(name: str, divisions: int, extra: list[str]) -> dict:
         # a ramp (AWA +0.5 deg per step), with and without the secant predictor
         # (cosim.secant_start), each from the cold equilibrium; a tree without it: neither
         for label, predictor in (("ramp_plain", False), ("ramp_secant", True)) if has_predictor else ():
-            prev, x, before, ramp = cosim.default_inputs(case), flat.structure.positions, None, []
-            for j in range(1, 7):
-                inp = cosim.Inputs(AWS=prev.AWS, AWA=base + 0.5 * j)
-                t0 = time.perf_counter()
-                r = cosim.equilibrium(case, inp, prev, x, before=before if predictor else None)
-                ramp.append((time.perf_counter() - t0, int(r.iterations)))
-                before, prev, x = (prev, x), inp, r.nodes
-            step[label] = ramp
+            step[label] = [(t, it) for t, it, _ in walk([base + 0.5 * j for j in range(1, 7)], predictor)]
     return {"elements": mesh.n_elements, "dofs": k, "flat_s": t_flat, "flat_it": flat.iterations,
             "flat_status": flat.status, "up_s": t_up, "up_it": up.iterations, "down_s": t_down,
             "down_it": down.iterations, "warm_ok": bool(up.converged and down.converged),

@@ -341,6 +341,7 @@ def main() -> None:
     assert "divisions = [40]" in text
     small_case.write_text(text.replace("divisions = [40]", "divisions = [6]"))
     cases = [("mainsail", "mainsail"), ("small", str(small_case))]
+    standard = ("mainsail", "small")         # sections 4-5 and the single-thread rows run on these
     for d in args.divisions:
         copy = tmp / f"mainsail-d{d}.toml"
         copy.write_text(text.replace("divisions = [40]", f"divisions = [{d}]"))
@@ -397,7 +398,7 @@ def main() -> None:
           f"{'drive diff':>10} | {'null step':>9}   (/1thr: NUMBA_NUM_THREADS=OPENBLAS_NUM_THREADS=1)")
     steps = {}
     single = {**os.environ, "NUMBA_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    for label, env in [(k, None) for k in meshes] + [(f"{k}/1thr", single) for k in list(meshes)[:2]]:
+    for label, env in [(k, None) for k in meshes] + [(f"{k}/1thr", single) for k in standard]:
         m = meshes[label.split("/")[0]]
         r = run_worker("steps", m["fmu"], args, env=env)
         steps[label] = r
@@ -416,7 +417,8 @@ def main() -> None:
     print(f"{'mesh':>8} | {'wall':>7} {'to init':>7} {'stepping':>8} {'per step':>8} {'max step':>8} | "
           f"{'iter':>4} {'converged':>9} | {'drive 0 -> end':>16}")
     sims = {}
-    for label, m in list(meshes.items())[:2]:      # the default and the small mesh
+    for label in standard:
+        m = meshes[label]
         r = run_worker("sim", m["fmu"], args)
         sims[label] = r
         print(f"{label:>8} | {r['wall']:>6.1f}s {r['before_steps']:>6.2f}s {r['stepping']:>7.1f}s "

@@ -251,7 +251,7 @@ class LatticeTangent:
         the solve is in double precision there, as are the stability test's dense J
         (toarray) and the convergence test."""
         Bv = self.B @ v
-        single = self.factors.single() if hasattr(self.factors, "single") else None
+        single = self._single_factors()
         if single is not None and self.rtol >= self.SINGLE_RTOL:
             x = scipy.linalg.lu_solve(single, Bv.astype(np.float32), check_finite=False)
         else:
@@ -266,14 +266,7 @@ class LatticeTangent:
         then K - D (A^-1 B) formed in place, DENSE_BLOCK columns at a time, so that besides
         J and A^-1 B no further k x k array is held."""
         if self._dense is None:
-            m, k = self.B.shape
-            with dense_threads(float(m) * m * k):
-                X = scipy.linalg.lu_solve(self.factors, self.B.toarray(order="F"), check_finite=False,
-                                          overwrite_b=True)
-            J = self.K.toarray(order="F")
-            for c in range(0, k, self.DENSE_BLOCK):
-                J[:, c:c + self.DENSE_BLOCK] -= self.D @ X[:, c:c + self.DENSE_BLOCK]
-            self._dense = J
+            self._dense = self._formed(self.factors, np.float64)
         return self._dense
 
     def toarray_single(self) -> np.ndarray | None:
@@ -282,15 +275,21 @@ class LatticeTangent:
         memory and about half the time of the double-precision J (the stability test's
         large-mesh path, stability.SINGLE_MIN_DOFS). None when the factors offer no single
         copy (pivots spread beyond vlm.SINGLE_PIVOT_RATIO). Not cached."""
-        single = self.factors.single() if hasattr(self.factors, "single") else None
-        if single is None:
-            return None
+        single = self._single_factors()
+        return None if single is None else self._formed(single, np.float32)
+
+    def _single_factors(self):
+        """A's single-precision LU (vlm.Factors.single), or None."""
+        return self.factors.single() if hasattr(self.factors, "single") else None
+
+    def _formed(self, factors, dtype) -> np.ndarray:
+        """K - D A^-1 B in `dtype` with A's LU `factors` of that precision (toarray)."""
         m, k = self.B.shape
         with dense_threads(float(m) * m * k):
-            X = scipy.linalg.lu_solve(single, self.B.astype(np.float32).toarray(order="F"), check_finite=False,
-                                      overwrite_b=True)
-        J = self.K.astype(np.float32).toarray(order="F")
-        D = self.D.astype(np.float32)
+            X = scipy.linalg.lu_solve(factors, self.B.astype(dtype, copy=False).toarray(order="F"),
+                                      check_finite=False, overwrite_b=True)
+        J = self.K.astype(dtype, copy=False).toarray(order="F")
+        D = self.D.astype(dtype, copy=False)
         for c in range(0, k, self.DENSE_BLOCK):
             J[:, c:c + self.DENSE_BLOCK] -= D @ X[:, c:c + self.DENSE_BLOCK]
         return J

@@ -131,8 +131,9 @@ def _evaluate(fun, q):
     return np.asarray(r, float), K, ref
 
 
-def _relative(n: float, ref, f_ref: float) -> float:
-    return n / (float(ref) if ref is not None and ref > 0 else f_ref)
+def _reference(ref, f_ref: float) -> float:
+    """The force reference of a trial point: its own when it gives one, else f_ref."""
+    return float(ref) if ref is not None and ref > 0 else f_ref
 
 
 def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8, max_iter: int = 50,
@@ -231,7 +232,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             if not np.isfinite(n_try):
                 pass
             elif natural:
-                ref_next = float(ref_try) if ref_try is not None and ref_try > 0 else f_ref
+                ref_next = _reference(ref_try, f_ref)
                 if n_try <= tol * ref_next or n_try**2 <= (1.0 - 2.0 * armijo * alpha) * norm**2:
                     accepted = True
                     break
@@ -255,7 +256,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             alpha *= 0.5
             if alpha < min_step:
                 break
-        if watch is not None and watch[0] is not q and (not accepted or _relative(n_try, ref_try, f_ref)
+        if watch is not None and watch[0] is not q and (not accepted or n_try / _reference(ref_try, f_ref)
                                                           >= (1.0 - armijo) * watch[3] / watch[4]):
             # the step after the full one taken on trust did not beat the iterate before it:
             # back to that iterate, whose direction is searched as usual
@@ -283,8 +284,7 @@ def newton(residual_and_tangent: Callable, q0: np.ndarray, *, tol: float = 1e-8,
             # the residual falls; the extra factor keeps it growing on a plateau
             c *= _PTC_DECAY * min(n_try / norm, 1.0 / _PTC_DECAY)
         q, r, K, norm = q_try, r_try, K_try, n_try
-        if ref_try is not None and ref_try > 0:
-            f_ref = float(ref_try)
+        f_ref = _reference(ref_try, f_ref)
         history.append(norm / f_ref)
         log.debug("newton: iteration %d, alpha %.3g, relative residual %.3e, regularisation %.1e",
                   it, alpha, norm / f_ref, shift)
