@@ -6,15 +6,18 @@ structure alone under it on each mesh of --divisions. Prints per mesh: the sail'
 (displacement normal to the sail plane integrated over the area), the slope of the last
 element row at mid height relative to the chord, and the drive the rigid lattice gives on
 that frozen-pressure shape. With --step-cost it times instead a cold coupled solve and
-three warm steps of +1, +1, -1 degree AWA per mesh (the FMU's step).
+three warm steps of +1, +1, -1 degree AWA per mesh (the FMU's step). With --former the
+sail is the one the study was first made on: the built-in mainsail without its designed
+mould, battens and corner rings (a flat-cut sail with point corners).
 
-    python examples/leech_hook.py --divisions 10 20 40 [--set material.bending=0 ...]
+    python examples/leech_hook.py --divisions 10 20 40 [--former] [--set material.bending=0 ...]
     python examples/leech_hook.py --step-cost --divisions 10 20 28
 """
 from __future__ import annotations
 
 import argparse
 import time
+import tomllib
 
 import numpy as np
 from matplotlib.tri import LinearTriInterpolator, Triangulation
@@ -22,7 +25,7 @@ from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
 
 from membrane_core import analysis
 from membrane_core.aero import vlm
-from membrane_core.io.case import build_mesh, load_case
+from membrane_core.io.case import CaseText, apply_override, build_mesh, load_case, parse_case
 from membrane_core.solve.structural import solve_structure
 from membrane_core.structure.model import build_structure
 
@@ -39,8 +42,25 @@ def sail_coordinates(X: np.ndarray) -> np.ndarray:
     return np.stack([s / (FOOT * (1 - z / LUFF) + 1e-12), z], -1)
 
 
-def frozen_pressure(source: int, overrides: list[str]):
-    r = analysis.solve(load_case("mainsail", [f"mesh.divisions=[{source}]", *overrides]))
+def mainsail(overrides: list[str], former: bool = False):
+    """The built-in mainsail with overrides; former: without its [design] mould, its
+    [[batten]]s and the radius of its corner restraints, the sail the study began with."""
+    if not former:
+        return load_case("mainsail", overrides)
+    text = CaseText.read("mainsail")
+    data = tomllib.loads(text.text)
+    data.pop("design", None)
+    data.pop("batten", None)
+    for r in data.get("restraint", []):
+        r.pop("radius", None)
+    source = "mainsail (former: no mould, battens or corner rings)"
+    for item in overrides:
+        apply_override(data, item, source)
+    return parse_case(data, source=source, base_dir=text.base_dir)
+
+
+def frozen_pressure(source: int, overrides: list[str], former: bool = False):
+    r = analysis.solve(mainsail([f"mesh.divisions=[{source}]", *overrides], former))
     at = sail_coordinates(r.mesh.centroids)
     lin, near = LinearNDInterpolator(at, r.fields["pressure_jump"]), NearestNDInterpolator(at, r.fields["pressure_jump"])
 
@@ -51,9 +71,9 @@ def frozen_pressure(source: int, overrides: list[str]):
     return pressure
 
 
-def hook(d: int, pressure, overrides: list[str]) -> dict:
-    case = load_case("mainsail", [f"mesh.divisions=[{d}]", "aero.enabled=false", "solver.load_steps=4",
-                                  "solver.max_iterations=200", *overrides])
+def hook(d: int, pressure, overrides: list[str], former: bool = False) -> dict:
+    case = mainsail([f"mesh.divisions=[{d}]", "aero.enabled=false", "solver.load_steps=4",
+                     "solver.max_iterations=200", *overrides], former)
     mesh = build_mesh(case)
     res = solve_structure(build_structure(case, mesh), pressure=pressure(sail_coordinates(mesh.centroids)))
     u = res.positions - mesh.nodes
@@ -68,21 +88,21 @@ def hook(d: int, pressure, overrides: list[str]) -> dict:
     chord = float(np.interp(z, *(a[np.argsort(lz)] for a in (lz, ls))))
     h = chord / (d / 2)                                   # chordwise element size at mid height
     slope = (float(w(chord * (1 - 1e-9), z)) - float(w(chord - 0.5 * h, z))) / (0.5 * h)
-    rigid = load_case("mainsail", [f"mesh.divisions=[{d}]", *overrides])
+    rigid = mainsail([f"mesh.divisions=[{d}]", *overrides], former)
     onset = analysis.onset_for(rigid)
     sol = vlm.solve(analysis.lattice_for(rigid, mesh, onset), res.positions, onset, rigid.flow.rho)
     return {"elements": mesh.n_elements, "status": res.status, "volume": volume, "leech_slope": slope,
             "drive": analysis.boat_outputs(sol.force, sol.moment)["drive"]}
 
 
-def step_cost(d: int, overrides: list[str]) -> str:
+def step_cost(d: int, overrides: list[str], former: bool = False) -> str:
     t0 = time.perf_counter()
-    r = analysis.solve(load_case("mainsail", [f"mesh.divisions=[{d}]", *overrides]))
+    r = analysis.solve(mainsail([f"mesh.divisions=[{d}]", *overrides], former))
     out = [f"{r.mesh.n_elements} elements: cold {time.perf_counter() - t0:.2f} s ({r.iterations} it)"]
     x = r.nodes
     for awa in (36.0, 37.0, 36.0):
         t0 = time.perf_counter()
-        r = analysis.solve(load_case("mainsail", [f"mesh.divisions=[{d}]", f"flow.awa_deg={awa}", *overrides]), x0=x)
+        r = analysis.solve(mainsail([f"mesh.divisions=[{d}]", f"flow.awa_deg={awa}", *overrides], former), x0=x)
         out.append(f"AWA {awa:g}: {time.perf_counter() - t0:.2f} s ({r.iterations} it)")
         x = r.nodes
     return ", ".join(out)
@@ -94,14 +114,15 @@ def main(argv=None) -> None:
     ap.add_argument("--source", type=int, default=20, help="mesh of the coupled solve whose pressure is frozen")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--step-cost", action="store_true")
+    ap.add_argument("--former", action="store_true", help="the sail without mould, battens and corner rings")
     args = ap.parse_args(argv)
     if args.step_cost:
         for d in args.divisions:
-            print(step_cost(d, args.overrides), flush=True)
+            print(step_cost(d, args.overrides, args.former), flush=True)
         return
-    pressure = frozen_pressure(args.source, args.overrides)
+    pressure = frozen_pressure(args.source, args.overrides, args.former)
     for d in args.divisions:
-        row = hook(d, pressure, args.overrides)
+        row = hook(d, pressure, args.overrides, args.former)
         print(f"{row['elements']:5d} elements {row['status']}: volume {row['volume']:.4f} m^3, leech-row slope "
               f"{row['leech_slope']:+.3f}, rigid-lattice drive {row['drive']:.1f} N", flush=True)
 

@@ -72,13 +72,18 @@ def test_the_built_in_triangular_sail_lift_slope_at_its_default_mesh_is_avls():
 
 @pytest.mark.slow
 def test_the_leech_hook_experiment_shows_bending_and_the_sliding_line_calm_the_drift():
-    # examples/leech_hook.py, frozen pressure of the 64-element coupled solve, 64 and 256
-    # elements (measured: the former case's rigid-lattice drive +4.3 %, the built-in +1.6 %)
+    # examples/leech_hook.py on the sail the study was made on (--former: the mainsail
+    # without its mould, battens and corner rings), frozen pressure of the 64-element coupled
+    # solve, 64 and 256 elements. Measured: without bending and with a bonded leech line the
+    # leech-row slope 0.025 -> 0.004 and the rigid-lattice drive +4.4 %; with both (bending
+    # 10 N m, sliding line) 0.029 -> -0.013 and +1.7 %. The study's first measurement (docs/
+    # convergence.md) gave +4.3 % and +1.6 %.
     hook = example("leech_hook.py")
     rise = {}
     for label, ov in (("former", ["material.bending=0", "cable.0.sliding=false"]), ("built-in", [])):
-        pressure = hook.frozen_pressure(8, ov)
-        coarse, fine = (hook.hook(d, pressure, ov) for d in (8, 16))
+        pressure = hook.frozen_pressure(8, ov, former=True)
+        coarse, fine = (hook.hook(d, pressure, ov, former=True) for d in (8, 16))
+        assert coarse["status"] == fine["status"] == "converged"
         assert fine["leech_slope"] < coarse["leech_slope"]          # the leech row turns with the mesh
         rise[label] = fine["drive"] / coarse["drive"] - 1
     assert rise["former"] > 2 * rise["built-in"] > 0
