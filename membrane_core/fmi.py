@@ -8,6 +8,8 @@ Names, units and signs of every variable are documented in README.md ("MembraneW
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import signal
 import threading
@@ -25,6 +27,10 @@ from .io.mesh import MeshError
 from .structure.model import StructureError
 
 CASE_FILE = "case.toml"
+# The equilibrium at the FMU's start values, solved when the FMU is built (fmu_build.py):
+# initialisation starts from it, so that on the default mesh it takes a residual check
+# and the stability test instead of a solve from the flat sail (write_start, _read_start)
+START_FILE = "start.json"
 DEFAULT_MAX_ITERATIONS = 400   # a warm step takes 0-30; steps that failed took 737-1854
 DEFAULT_MAX_STEP_TIME = 60.0   # s; a warm step of the built-in mainsail (1600 elements) takes about 2 s, a cold one 10-15 s
 
@@ -66,6 +72,12 @@ class FmuModel:
     starts: dict[str, Any] = field(default_factory=dict)
     wake: np.ndarray | None = None      # a relaxed wake's last chain offsets (the next step's start)
     before: tuple | None = None         # (inputs, shape) of the equilibrium before the last (the predictor's)
+    start: tuple | None = None          # (inputs, shape) shipped in resources/start.json: initialisation's start
+    start_note: str | None = None       # why a shipped start.json was not used
+
+
+def _case_digest(resources: Path) -> str:
+    return hashlib.sha256((resources / CASE_FILE).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -184,7 +196,33 @@ def load_model(resources: str | Path) -> FmuModel:
     case = load_case(Path(resources) / CASE_FILE)
     variables = variables_for(case)
     values = {v.name: v.start for v in variables}
-    return FmuModel(base=case, variables=variables, values=values, starts=dict(values))
+    model = FmuModel(base=case, variables=variables, values=values, starts=dict(values))
+    model.start, model.start_note = _read_start(Path(resources), model)
+    return model
+
+
+def write_start(resources: str | Path, model: FmuModel) -> None:
+    """Write the model's last equilibrium (its inputs and shape, in the solved frame) to
+    resources/START_FILE, tied to the case file by its SHA-256."""
+    resources = Path(resources)
+    data = {"case_sha256": _case_digest(resources), "inputs": _inputs_data(model.last_inputs),
+            "x": np.asarray(model.x).tolist()}
+    (resources / START_FILE).write_text(json.dumps(data, allow_nan=False))
+
+
+def _read_start(resources: Path, model: FmuModel) -> tuple[tuple | None, str | None]:
+    """(start, None) from resources/START_FILE; (None, None) when there is none; (None, why)
+    when it does not fit this FMU's case (initialisation then starts from the flat sail)."""
+    path = resources / START_FILE
+    if not path.is_file():
+        return None, None
+    try:
+        data = json.loads(path.read_text())
+        if data["case_sha256"] != _case_digest(resources):
+            return None, f"resources/{START_FILE} was solved for another {CASE_FILE}"
+        return (_inputs_from(data["inputs"]), _fitting_shape(model, data["x"])), None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        return None, f"resources/{START_FILE} cannot be read ({exc})"
 
 
 def current_inputs(model: FmuModel) -> cosim.Inputs:
@@ -229,9 +267,10 @@ def _solve(model: FmuModel, inputs: cosim.Inputs, budgeted: bool):
     (cosim.equilibrium) and, in the main thread, inside a solve by an alarm signal."""
     v = model.values
     limit = float(v["max_step_time"]) if budgeted else 0.0
+    previous, x0 = (model.last_inputs, model.x) if model.x is not None or model.start is None else model.start
     try:
         with _alarm(limit):
-            return cosim.equilibrium(model.base, inputs, model.last_inputs, model.x,
+            return cosim.equilibrium(model.base, inputs, previous, x0,
                                      Ed=float(v["Ed"]) if "Ed" in v else None, rho=float(v["rho"]),
                                      sail_Ed={s.name: float(v[f"{s.name}.Ed"]) for s in model.base.sails},
                                      wake0=model.wake, before=model.before, stability=bool(v["check_stability"]),
@@ -337,7 +376,11 @@ def _write_vtu(model: FmuModel, result, index: int) -> str | None:
 
 
 def initialise(model: FmuModel) -> Outcome:
-    return _advance(model, cold=True)
+    outcome = _advance(model, cold=True)
+    if model.start_note:
+        note = ("warning", f"{model.start_note}: ignored, the solve started from the flat sail")
+        outcome = replace(outcome, messages=(note, *outcome.messages))
+    return outcome
 
 
 def step(model: FmuModel) -> Outcome:
@@ -360,6 +403,15 @@ def _inputs_from(data: dict | None) -> cosim.Inputs | None:
         displacements={k: tuple(float(c) for c in v) for k, v in data["displacements"].items()})
 
 
+def _fitting_shape(model: FmuModel, data) -> np.ndarray:
+    """data as this FMU's node positions (n, 3), m; ValueError when it does not fit."""
+    n = build_mesh(model.base).n_nodes
+    x = np.asarray(data, float)
+    if x.shape != (n, 3) or not np.all(np.isfinite(x)):
+        raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
+    return x
+
+
 def save_state(model: FmuModel) -> dict:
     """The solver state as plain JSON-able data (no pickle)."""
     before = None if model.before is None else {"inputs": _inputs_data(model.before[0]),
@@ -373,13 +425,8 @@ def save_state(model: FmuModel) -> dict:
 def restore_state(model: FmuModel, state: dict) -> None:
     """Restore a save_state() dictionary; ValueError (nothing changed) when it does not fit this FMU."""
     try:
-        n = build_mesh(model.base).n_nodes
-
         def shape(data):
-            x = None if data is None else np.asarray(data, float)
-            if x is not None and (x.shape != (n, 3) or not np.all(np.isfinite(x))):
-                raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
-            return x
+            return None if data is None else _fitting_shape(model, data)
         x = shape(state["x"])
         last = _inputs_from(state["last_inputs"])
         b = state.get("before")        # absent in a state saved before the predictor

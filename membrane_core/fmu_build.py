@@ -9,6 +9,8 @@ The FMU holds:
   resources/numba_cache/            the numba kernels compiled at build time, loaded by a
                                     first initialisation on the same kind of machine
                                     (same numba, Python and CPU; elsewhere they compile);
+  resources/start.json              the equilibrium at the FMU's start values, solved here:
+                                    initialisation starts from it (membrane_core.fmi);
   modelDescription.xml              written here from membrane_core.fmi.variables_for.
 
 The worker runs in the Python that builds the FMU (its path is compiled into the layer;
@@ -170,6 +172,18 @@ def compile_kernels(resources: Path) -> None:
             shutil.copytree(folder, resources / "numba_cache" / folder.name)
 
 
+def solve_start(resources: Path) -> None:
+    """Initialise the staged FMU's session in this process, at its variables' start values,
+    and ship the equilibrium as resources/start.json: an instance's initialisation then
+    starts from it (a residual check and the stability test when the start values are kept,
+    a warm start when they are not). No start is shipped when that initialisation fails:
+    the FMU's own would fail the same way and report why."""
+    from . import fmi
+    model = fmi.load_model(resources)
+    if fmi.initialise(model).ok and model.x is not None:
+        fmi.write_start(resources, model)
+
+
 def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") -> Path:
     """Build the FMU for a case (file or built-in name) and validate it. Returns its path."""
     try:
@@ -205,6 +219,7 @@ def build(case: str = "mainsail", output: str | Path = "dist/MembraneWing.fmu") 
             text = text.replace(str(mould), mould.name)
         (res / "case.toml").write_text(text)
         compile_kernels(res)
+        solve_start(res)
         (stage / "modelDescription.xml").write_bytes(model_description(variables_for(data), guid))
         compile_layer(guid, sys.executable, stage / "binaries" / "linux64" / f"{MODEL}.so")
         tmp_fmu = output.with_name(output.name + ".part")

@@ -4,6 +4,7 @@ statuses for failed steps, and the cross-check reference."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 import shutil
 import subprocess
 import sys
@@ -138,7 +139,8 @@ def test_every_output_matches_a_direct_solve(fmu_path, tmp_path):
         got = outputs(slave, vr, md)
         assert slave.getBoolean([vr["converged"]])[0]
         inputs = cosim.Inputs(AWS=aws, AWA=awa, heel=0.0, displacements={"head": (0.0, 0.0, 0.0), "clew": (dx, 0, 0)})
-        # the FMU's initialisation solved the start inputs cold; steps are warm-started
+        # the FMU's initialisation starts from the equilibrium shipped with it (the start inputs
+        # solved from flat when it was built); steps are warm-started
         if x is None:
             start = cosim.equilibrium(base, cosim.default_inputs(base), None, None)
             x, previous = start.nodes, cosim.default_inputs(base)
@@ -341,6 +343,82 @@ def test_failed_initialisation_is_an_error(fmu_path, tmp_path):
         slave.exitInitializationMode()
         assert slave.getBoolean([vr["converged"]])[0]
         slave.freeInstance()
+
+
+def _shipped_start(path):
+    import json
+    import zipfile
+    with zipfile.ZipFile(path) as z:
+        return json.loads(z.read("resources/start.json"))
+
+
+def test_initialisation_starts_from_the_equilibrium_shipped_with_the_fmu(fmu_path, tmp_path):
+    # the build solves the start values from flat and ships the equilibrium
+    # (resources/start.json); at those inputs initialisation then takes 0 Newton iterations
+    # and gives the outputs of a solve from flat, after a reset too. With other start
+    # values it is their warm start, the same solve as a direct one from that shape.
+    path, case_file = fmu_path
+    base = load_case(case_file)
+    shipped = _shipped_start(path)
+    cold = cosim.equilibrium(base, cosim.default_inputs(base), None, None)
+    assert cold.converged and cold.iterations > 0
+    np.testing.assert_allclose(np.array(shipped["x"]), cold.nodes, rtol=0, atol=1e-9 * 13.0)
+    want = cosim.outputs(base, cold)
+    slave, vr, md = open_slave(path, tmp_path)
+    for attempt in range(2):
+        assert slave.getInteger([vr["iterations"]])[0] == 0 and slave.getBoolean([vr["converged"]])[0]
+        got = outputs(slave, vr, md)
+        for k, v in want.items():
+            assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-6 * (1 + abs(v))), k
+        slave.reset()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+    slave.freeInstance()
+
+    slave, vr, md = open_slave(path, tmp_path, "other", start={"AWA": 40.0})
+    inputs = replace(cosim.default_inputs(base), AWA=40.0)
+    ref = cosim.equilibrium(base, inputs, cosim.default_inputs(base), np.array(shipped["x"]))
+    assert ref.converged and slave.getInteger([vr["iterations"]])[0] == ref.iterations > 0
+    got = outputs(slave, vr, md)
+    for k, v in cosim.outputs(base, ref).items():
+        assert got[k] == pytest.approx(v, rel=1e-9, abs=1e-9 * (1 + abs(v))), k
+    slave.freeInstance()
+
+
+@pytest.mark.parametrize("spoil", ["case", "shape"])
+def test_a_shipped_start_that_does_not_fit_is_ignored_with_a_warning(fmu_path, tmp_path, spoil):
+    # a start.json solved for another case.toml, or with the wrong number of nodes: the
+    # instance says so in one line and solves from the flat sail, to the same outputs
+    import json
+    path, _ = fmu_path
+    md = read_model_description(str(path))
+    unzip = Path(extract(str(path), unzipdir=str(tmp_path / "unzip")))
+    start = unzip / "resources" / "start.json"
+    data = json.loads(start.read_text())
+    if spoil == "case":
+        data["case_sha256"] = "0" * 64
+    else:
+        data["x"] = data["x"][:-1]
+    start.write_text(json.dumps(data))
+    log = Logger()
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="spoilt")
+    slave.instantiate(callbacks=log.callbacks, loggingOn=True)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()                    # fmi2OK: no exception
+    why = "another case.toml" if spoil == "case" else "coordinates"
+    notes = [text for _, text in log.messages if "start.json" in text]
+    assert len(notes) == 1 and why in notes[0] and "flat sail" in notes[0] and "\n" not in notes[0], log.messages
+    assert slave.getInteger([vr["iterations"]])[0] > 0 and slave.getBoolean([vr["converged"]])[0]
+    got = outputs(slave, vr, md)
+    slave.freeInstance()
+    good, vr2, md2 = open_slave(path, tmp_path, "good")
+    for k, v in outputs(good, vr2, md2).items():
+        assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-6 * (1 + abs(v))), k
+    good.freeInstance()
 
 
 def test_port_tack_is_the_mirror_image_of_starboard(fmu_path, tmp_path):
