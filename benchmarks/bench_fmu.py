@@ -7,8 +7,9 @@ Each measurement runs in its own Python process (this script re-invoked with --w
 so imports, the FMU's solver-worker start-up and the numba kernel-cache load are counted
 and one measurement cannot warm the next.
 
-1. instantiate + initialise: FMU2Slave instantiate .. exitInitializationMode (the first,
-   cold equilibrium) in a fresh process, with the on-disk numba cache as found (normally
+1. instantiate + initialise: FMU2Slave instantiate .. exitInitializationMode (the first
+   equilibrium, at the start values: from the one the build shipped in resources/start.json,
+   0 Newton iterations) in a fresh process, with the on-disk numba cache as found (normally
    warm) and with an empty cache (XDG_CACHE_HOME pointed at an empty folder);
 2. the first doStep after initialisation (AWA +1 deg: inputs not seen before) and the
    median warm doStep over alternating AWA -1/+1 deg changes (each returns to the inputs
@@ -140,7 +141,7 @@ def worker_steps(args) -> dict:
     from membrane_core import fmi as fmi_mod
 
     model = fmi_mod.load_model(resources)
-    assert fmi_mod.initialise(model).ok   # the cold start, untimed
+    assert fmi_mod.initialise(model).ok   # the first equilibrium, untimed
     names = real_outputs(md)
     refs = [vr[n] for n in names]
     iters_ref = vr["iterations"]
@@ -364,7 +365,7 @@ def main() -> None:
         print(f"  {label:8s}: {m['nodes']} nodes, {m['elements']} elements; FMU built in {m['build_s']:.1f} s")
 
     # 1. start-up in fresh processes
-    print("\n1. instantiate + initialise (fresh process; includes the first cold equilibrium)")
+    print("\n1. instantiate + initialise (fresh process; includes the first equilibrium, from the shipped start)")
     print(f"{'mesh':>8} {'numba cache':>22} | {'import fmpy':>11} {'read+extr':>9} {'instantiate':>11} "
           f"{'initialise':>10} {'inst+init':>9} {'process':>8} | {'iter':>4}")
     startup = {}
