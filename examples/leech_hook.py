@@ -25,7 +25,7 @@ from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
 
 from membrane_core import analysis
 from membrane_core.aero import vlm
-from membrane_core.io.case import CaseText, apply_override, build_mesh, load_case, parse_case
+from membrane_core.io.case import CaseText, build_mesh, case_from_data, load_case
 from membrane_core.solve.structural import solve_structure
 from membrane_core.structure.model import build_structure
 
@@ -53,10 +53,7 @@ def mainsail(overrides: list[str], former: bool = False):
     data.pop("batten", None)
     for r in data.get("restraint", []):
         r.pop("radius", None)
-    source = "mainsail (former: no mould, battens or corner rings)"
-    for item in overrides:
-        apply_override(data, item, source)
-    return parse_case(data, source=source, base_dir=text.base_dir)
+    return case_from_data(data, overrides, "mainsail (former: no mould, battens or corner rings)", text.base_dir)
 
 
 def frozen_pressure(source: int, overrides: list[str], former: bool = False):

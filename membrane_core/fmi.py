@@ -220,7 +220,7 @@ def _read_start(resources: Path, model: FmuModel) -> tuple[tuple | None, str | N
         data = json.loads(path.read_text())
         if data["case_sha256"] != _case_digest(resources):
             return None, f"resources/{START_FILE} was solved for another {CASE_FILE}"
-        return (_inputs_from(data["inputs"]), _fitting_shape(model, data["x"])), None
+        return (_inputs_from(data["inputs"]), _fitting_shape(data["x"], build_mesh(model.base).n_nodes)), None
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         return None, f"resources/{START_FILE} cannot be read ({exc})"
 
@@ -403,9 +403,8 @@ def _inputs_from(data: dict | None) -> cosim.Inputs | None:
         displacements={k: tuple(float(c) for c in v) for k, v in data["displacements"].items()})
 
 
-def _fitting_shape(model: FmuModel, data) -> np.ndarray:
-    """data as this FMU's node positions (n, 3), m; ValueError when it does not fit."""
-    n = build_mesh(model.base).n_nodes
+def _fitting_shape(data, n: int) -> np.ndarray:
+    """data as the positions (n, 3), m, of this FMU's n mesh nodes; ValueError when it does not fit."""
     x = np.asarray(data, float)
     if x.shape != (n, 3) or not np.all(np.isfinite(x)):
         raise ValueError(f"the shape has {x.shape} coordinates, this FMU's mesh needs ({n}, 3) finite ones")
@@ -425,8 +424,10 @@ def save_state(model: FmuModel) -> dict:
 def restore_state(model: FmuModel, state: dict) -> None:
     """Restore a save_state() dictionary; ValueError (nothing changed) when it does not fit this FMU."""
     try:
+        n = build_mesh(model.base).n_nodes
+
         def shape(data):
-            return None if data is None else _fitting_shape(model, data)
+            return None if data is None else _fitting_shape(data, n)
         x = shape(state["x"])
         last = _inputs_from(state["last_inputs"])
         b = state.get("before")        # absent in a state saved before the predictor

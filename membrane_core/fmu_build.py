@@ -180,7 +180,7 @@ def solve_start(resources: Path) -> None:
     the FMU's own would fail the same way and report why."""
     from . import fmi
     model = fmi.load_model(resources)
-    if fmi.initialise(model).ok and model.x is not None:
+    if fmi.initialise(model).ok:          # ok or warning: model.x is the equilibrium
         fmi.write_start(resources, model)
 
 

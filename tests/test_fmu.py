@@ -3,11 +3,13 @@
 statuses for failed steps, and the cross-check reference."""
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import replace
 import shutil
 import subprocess
 import sys
+import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -346,8 +348,6 @@ def test_failed_initialisation_is_an_error(fmu_path, tmp_path):
 
 
 def _shipped_start(path):
-    import json
-    import zipfile
     with zipfile.ZipFile(path) as z:
         return json.loads(z.read("resources/start.json"))
 
@@ -390,7 +390,6 @@ def test_initialisation_starts_from_the_equilibrium_shipped_with_the_fmu(fmu_pat
 def test_a_shipped_start_that_does_not_fit_is_ignored_with_a_warning(fmu_path, tmp_path, spoil):
     # a start.json solved for another case.toml, or with the wrong number of nodes: the
     # instance says so in one line and solves from the flat sail, to the same outputs
-    import json
     path, _ = fmu_path
     md = read_model_description(str(path))
     unzip = Path(extract(str(path), unzipdir=str(tmp_path / "unzip")))

@@ -251,11 +251,18 @@ def load_case(case: str | Path | CaseText, overrides: list[str] | tuple[str, ...
         raise CaseError(f"{source}: arrays or tables nested too deeply for TOML to read; a case file needs "
                         f"at most {MAX_DEPTH} levels") from None
     _check_depth(data, source)
+    case_ = case_from_data(data, overrides, source, base)
+    return replace(case_, files=case.files) if isinstance(case, CaseText) and case.files else case_
+
+
+def case_from_data(data: dict, overrides: list[str] | tuple[str, ...] = (), source: str = "<case>",
+                   base_dir: Path | None = None) -> Case:
+    """A case from its TOML data as read (changed in place): apply KEY=VALUE overrides as
+    load_case does, validate."""
     for item in overrides:
         apply_override(data, item, source)
         _replace_stiffness(data, item)
-    case_ = parse_case(data, source=source, base_dir=base)
-    return replace(case_, files=case.files) if isinstance(case, CaseText) and case.files else case_
+    return parse_case(data, source=source, base_dir=base_dir)
 
 
 # one membrane stiffness at a time: Ed (N/m), E with thickness, or the aeroelastic number
