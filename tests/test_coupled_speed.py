@@ -322,7 +322,7 @@ def test_tangent_reuses_an_earlier_lu_as_preconditioner_and_falls_back_to_its_ow
     b = rng.standard_normal(n)
     made = []
     real = sparse_lu.factor
-    monkeypatch.setattr(sparse_lu, "factor", lambda P: made.append(1) or real(P))
+    monkeypatch.setattr(sparse_lu, "factor", lambda P, **kw: made.append(1) or real(P, **kw))
     near = (K + 1e-6 * sp.identity(n, format="csr")).tocsr()
     far = sp.diags(np.logspace(-3.0, 3.0, n) * rng.choice([-1.0, 1.0], n), format="csr")   # unrelated to K
     for old, lus in ((real(near), 0), (real(far), 1)):
@@ -339,6 +339,81 @@ def test_tangent_reuses_an_earlier_lu_as_preconditioner_and_falls_back_to_its_ow
     assert len(made) == 1                                   # not allowed: its own LU, as before
 
 
+def _ill_conditioned_tangent(n=200, m=12, seed=11):
+    # K like a membrane's (stiff chain plus soft diagonal, condition about 4e5) and a small
+    # dense lattice part, as LatticeTangent holds them
+    import scipy.linalg
+    import scipy.sparse as sp
+    rng = np.random.default_rng(seed)
+    lap = sp.diags([-np.ones(n - 1), 2.0 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr")
+    K = (lap * 1e4 + sp.diags(np.logspace(-1.0, 1.0, n))).tocsr()
+    D = sp.csr_matrix(rng.standard_normal((n, m)))
+    B = sp.csr_matrix(rng.standard_normal((m, n)) * 0.1)
+    A = np.eye(m) + 0.1 * rng.standard_normal((m, m))
+    J = K.toarray() - D.toarray() @ np.linalg.solve(A, B.toarray())
+    return K, D, B, scipy.linalg.lu_factor(A), J, rng.standard_normal(n)
+
+
+def test_flexible_gmres_reaches_the_true_residual_with_a_single_precision_preconditioner():
+    # fgmres.py against a direct solve; scipy's right-preconditioned GMRES with the same
+    # single-precision preconditioner reports convergence but its x misses the tolerance
+    import scipy.sparse.linalg as spla
+
+    from membrane_core.solve import sparse_lu
+    from membrane_core.solve.fgmres import fgmres
+    K, D, B, factors, J, b = _ill_conditioned_tangent()
+    lu = sparse_lu.factor(K, single=True)
+    x, its = fgmres(lambda v: J @ v, lu.solve, b, 1e-12, 60)
+    exact = np.linalg.solve(J, b)
+    assert np.linalg.norm(J @ x - b) < 1e-11 * np.linalg.norm(b)
+    assert np.linalg.norm(x - exact) < 1e-6 * np.linalg.norm(exact)
+    assert its < 60
+    op = spla.LinearOperator(J.shape, matvec=lambda y: J @ lu.solve(y), dtype=float)
+    y, _ = spla.gmres(op, b, rtol=1e-12, atol=0.0, restart=60, maxiter=1)
+    assert np.linalg.norm(J @ lu.solve(y) - b) > 1e-10 * np.linalg.norm(b)
+
+
+def test_a_single_precision_preconditioner_still_solves_the_tangent_to_its_tolerance(monkeypatch):
+    # LatticeTangent.SINGLE_LU_MIN_DOFS: K's LU in single precision, with flexible GMRES. The
+    # step must reach the Krylov tolerance on J itself with that LU alone (no double-precision
+    # LU, no dense fallback) and equal the double-precision step to that tolerance
+    from membrane_core.solve import aero_tangent, sparse_lu
+    K, D, B, factors, J, b = _ill_conditioned_tangent()
+    made = []
+    real = sparse_lu.factor
+    monkeypatch.setattr(sparse_lu, "factor", lambda P, single=False: made.append(single) or real(P, single=single))
+    steps = {}
+    for single in (False, True):
+        monkeypatch.setattr(aero_tangent.LatticeTangent, "SINGLE_LU_MIN_DOFS", 0 if single else 10**9)
+        made.clear()
+        t = aero_tangent.LatticeTangent(K, D, B, factors)
+        t.forcing(1e-12)
+        x = t.factor(0.0)(b)
+        assert made == [single]
+        assert t._dense is None                                  # no dense fallback
+        assert np.linalg.norm(J @ x - b) < 1e-9 * np.linalg.norm(b)
+        steps[single] = x
+    assert np.linalg.norm(steps[True] - steps[False]) < 1e-8 * np.linalg.norm(steps[False])
+
+
+def test_a_failing_single_precision_preconditioner_hands_over_to_the_double_precision_lu(monkeypatch):
+    # when the Krylov solve with K's single-precision LU falls short, K's double-precision LU
+    # is made and tried before the dense tangent
+    from membrane_core.solve import aero_tangent, sparse_lu
+    K, D, B, factors, J, b = _ill_conditioned_tangent()
+    made = []
+    real = sparse_lu.factor
+    monkeypatch.setattr(sparse_lu, "factor", lambda P, single=False: made.append(single) or real(P, single=single))
+    monkeypatch.setattr(aero_tangent.LatticeTangent, "SINGLE_LU_MIN_DOFS", 0)
+    monkeypatch.setattr(aero_tangent, "fgmres", lambda *a, **k: (np.zeros(len(b)), 1))   # falls short
+    t = aero_tangent.LatticeTangent(K, D, B, factors)
+    t.forcing(1e-12)
+    x = t.factor(0.0)(b)
+    assert made == [True, False]
+    assert t._dense is None
+    assert np.linalg.norm(J @ x - b) < 1e-9 * np.linalg.norm(b)
+
+
 def test_frozen_lattice_tail_reuses_the_sparse_lu_and_keeps_the_equilibrium(monkeypatch):
     # lagged.REUSE_BELOW: below a true residual of 1e-4 the inner steps precondition GMRES
     # with the last sparse LU made. From flat on the 100-element mainsail: fewer sparse LUs
@@ -347,7 +422,7 @@ def test_frozen_lattice_tail_reuses_the_sparse_lu_and_keeps_the_equilibrium(monk
     model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]", "solver.stability=false"]))
     made = []
     real = sparse_lu.factor
-    monkeypatch.setattr(sparse_lu, "factor", lambda P: made.append(1) or real(P))
+    monkeypatch.setattr(sparse_lu, "factor", lambda P, **kw: made.append(1) or real(P, **kw))
     results, counts = [], []
     for below in (lagged.REUSE_BELOW, 0.0):
         monkeypatch.setattr(lagged, "REUSE_BELOW", below)

@@ -18,6 +18,7 @@ import scipy.sparse.linalg  # noqa: F401  (sp.linalg.splu, gmres)
 from ..aero import vlm
 from ..aero.kernels import dense_threads, lu_factor
 from . import sparse_lu
+from .fgmres import fgmres
 from ..structure.loads import pressure_forces, skew
 from ..structure.model import StructuralModel
 
@@ -224,6 +225,16 @@ class LatticeTangent:
     SINGLE_RTOL = 1e-6    # matvec: single-precision solves with A's LU only for Krylov tolerances this loose
 
     REUSE_MAXITER = 30   # Krylov iterations allowed with a reused preconditioner before K's own LU
+    # K's sparse LU, the preconditioner, in single precision from this many dofs; its solves
+    # return float64, and the Krylov solve is then flexible GMRES (fgmres.py), on J in
+    # double precision. Measured on the built-in mainsail from flat, alternated in one
+    # process (the fine mesh's LUs and Krylov solves, double -> single precision): 640 dofs
+    # 0.10-0.11 -> 0.09 s and 0.07-0.08 -> 0.06 s, solve 0.45-0.48 -> 0.43-0.44 s; 1600 dofs
+    # 0.35-0.37 -> 0.28-0.29 s and 0.19-0.21 -> 0.15 s, solve 1.27-1.40 -> 1.16-1.19 s;
+    # 2464 dofs 0.70-0.74 -> 0.54-0.63 s, solve 2.58-2.68 -> 2.24-2.46 s; 6241 dofs (26
+    # LUs) 5.95 -> 3.71 s, solve 18.8 -> 14.8 s; the same Krylov iterations at every size.
+    # Below a few hundred dofs the gain is nil (236 dofs: 0.20-0.21 s both ways).
+    SINGLE_LU_MIN_DOFS = 500
 
     def __init__(self, K: sp.csr_matrix, D: sp.csr_matrix, B: sp.csr_matrix, factors: tuple,
                  aic: np.ndarray | None = None, reuse: dict | None = None):
@@ -380,6 +391,16 @@ class LatticeTangent:
                     x = self._krylov(lu, b, shift)
                     if x is not None:
                         return x
+                    if lu.dtype != np.float64:
+                        # the single-precision LU did not do: K's double-precision one before the dense J
+                        try:
+                            lu = self._own_lu(P, single=False)
+                        except RuntimeError:
+                            lu = False
+                        if lu is not False:
+                            x = self._krylov(lu, b, shift)
+                            if x is not None:
+                                return x
                 try:
                     dense_solve = _factor(self.toarray(), shift)
                 except _Singular:
@@ -387,10 +408,16 @@ class LatticeTangent:
             return dense_solve(b)
         return solve
 
-    def _own_lu(self, P):
+    def _own_lu(self, P, single: bool | None = None):
         """The sparse LU of P (RuntimeError when singular), kept for later tangents when
-        `reuse` asks for it."""
-        lu = sparse_lu.factor(P)
+        `reuse` asks for it; in single precision from SINGLE_LU_MIN_DOFS dofs (single None)."""
+        single = self.shape[0] >= self.SINGLE_LU_MIN_DOFS if single is None else single
+        try:
+            lu = sparse_lu.factor(P, single=single)
+        except RuntimeError:
+            if not single:
+                raise
+            lu = sparse_lu.factor(P)
         if self.reuse is not None and P is self.K:
             self.reuse["lu"] = lu
         return lu
@@ -410,13 +437,21 @@ class LatticeTangent:
 
         def callback(_):
             count[0] += 1
-        y, info = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=limit or self.KRYLOV_MAXITER,
-                                  maxiter=1, callback=callback, callback_type="pr_norm")
+        limit = limit or self.KRYLOV_MAXITER
+        if lu.dtype != np.float64:
+            # a single-precision P: flexible GMRES, whose x is built from the P^-1 v it used
+            # (fgmres.py), so the rounding of P's solves does not hide in x
+            x, its = fgmres(shifted, lu.solve, b, self.rtol, limit)
+            count[0] += its
+        else:
+            y, info = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=limit, maxiter=1,
+                                      callback=callback, callback_type="pr_norm")
+            x = lu.solve(y)
         self.krylov_iterations += count[0]
-        x = lu.solve(y)
         if not np.all(np.isfinite(x)):
             return None
-        if np.linalg.norm(shifted(x) - b) > 1e2 * self.rtol * bnorm:
+        r = shifted(x) - b
+        if np.linalg.norm(r) > 1e2 * self.rtol * bnorm:
             log.debug("Krylov step did not converge in %d iterations; dense tangent", count[0])
             return None
         return x

@@ -27,17 +27,18 @@ _KEEP = 16                                # patterns remembered (a rig and its c
 
 
 class TangentLU:
-    """LU factors of A (n, n) as A[p][:, p] = P A P^T. solve(b) takes b (n,) or (n, r);
-    `lu` is SuperLU's object for the permuted matrix (its U diagonal and permutations give
-    det A's sign: a symmetric permutation leaves the determinant)."""
+    """LU factors of A (n, n) as A[p][:, p] = P A P^T. solve(b) takes b (n,) or (n, r) and
+    returns float64; `lu` is SuperLU's object for the permuted matrix (its U diagonal and
+    permutations give det A's sign: a symmetric permutation leaves the determinant), in
+    `dtype` (float32: a preconditioner, aero_tangent.LatticeTangent)."""
 
-    def __init__(self, lu, p: np.ndarray):
-        self.lu, self.p = lu, p
+    def __init__(self, lu, p: np.ndarray, dtype=np.float64):
+        self.lu, self.p, self.dtype = lu, p, np.dtype(dtype)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, float)
         x = np.empty_like(b)
-        x[self.p] = self.lu.solve(b[self.p])
+        x[self.p] = self.lu.solve(b[self.p].astype(self.dtype, copy=False))
         return x
 
 
@@ -45,8 +46,9 @@ def _key(A: sp.csc_matrix) -> tuple:
     return A.shape[0], A.nnz, hash(A.indptr.tobytes()), hash(A.indices.tobytes())
 
 
-def factor(A) -> TangentLU:
-    """Sparse LU of A (sparse, square); RuntimeError as scipy's splu when A is singular."""
+def factor(A, single: bool = False) -> TangentLU:
+    """Sparse LU of A (sparse, square); RuntimeError as scipy's splu when A is singular.
+    single: factorise A in single precision (its solves return float64)."""
     A = sp.csc_matrix(A)
     A.sort_indices()
     key = _key(A)
@@ -58,4 +60,6 @@ def factor(A) -> TangentLU:
             _ORDERINGS.popitem(last=False)
     else:
         _ORDERINGS.move_to_end(key)
-    return TangentLU(spla.splu(A[p][:, p].tocsc(), permc_spec="NATURAL", **_OPTIONS), p)
+    M = A[p][:, p].tocsc()
+    dtype = np.float32 if single else np.float64
+    return TangentLU(spla.splu(M.astype(dtype, copy=False), permc_spec="NATURAL", **_OPTIONS), p, dtype)
