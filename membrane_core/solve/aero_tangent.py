@@ -383,24 +383,13 @@ class LatticeTangent:
                     x = self._krylov(old, b, shift, limit=self.REUSE_MAXITER)
                     if x is not None:
                         return x
-                    try:
-                        lu = self._own_lu(P)
-                    except RuntimeError:
-                        lu = False
-                if lu is not False:
+                    lu = self._own_lu_or_false(P)
+                while lu is not False:
                     x = self._krylov(lu, b, shift)
                     if x is not None:
                         return x
-                    if lu.dtype != np.float64:
-                        # the single-precision LU did not do: K's double-precision one before the dense J
-                        try:
-                            lu = self._own_lu(P, single=False)
-                        except RuntimeError:
-                            lu = False
-                        if lu is not False:
-                            x = self._krylov(lu, b, shift)
-                            if x is not None:
-                                return x
+                    # a single-precision LU that did not do: K's double-precision one before the dense J
+                    lu = self._own_lu_or_false(P, single=False) if lu.dtype != np.float64 else False
                 try:
                     dense_solve = _factor(self.toarray(), shift)
                 except _Singular:
@@ -421,6 +410,12 @@ class LatticeTangent:
         if self.reuse is not None and P is self.K:
             self.reuse["lu"] = lu
         return lu
+
+    def _own_lu_or_false(self, P, single: bool | None = None):
+        try:
+            return self._own_lu(P, single)
+        except RuntimeError:
+            return False
 
     def _krylov(self, lu, b: np.ndarray, shift: float = 0.0, limit: int | None = None) -> np.ndarray | None:
         """GMRES on J_s P^-1 y = b, x = P^-1 y (J_s = J + shift I, P = K + shift I): the
