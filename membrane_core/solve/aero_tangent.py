@@ -419,7 +419,9 @@ class LatticeTangent:
 
     def _krylov(self, lu, b: np.ndarray, shift: float = 0.0, limit: int | None = None) -> np.ndarray | None:
         """GMRES on J_s P^-1 y = b, x = P^-1 y (J_s = J + shift I, P = K + shift I): the
-        residual GMRES minimises is J_s's own. limit: Krylov iterations (KRYLOV_MAXITER)."""
+        residual GMRES minimises is J_s's own; flexible GMRES when P's LU is in single
+        precision. limit: Krylov iterations (KRYLOV_MAXITER). None when the true residual
+        misses the tolerance."""
         n = self.shape[0]
         bnorm = float(np.linalg.norm(b))
         if bnorm == 0.0:
@@ -427,26 +429,24 @@ class LatticeTangent:
 
         def shifted(v):
             return self.matvec(v) + shift * v if shift else self.matvec(v)
-        op = sp.linalg.LinearOperator((n, n), matvec=lambda y: shifted(lu.solve(y)), dtype=float)
-        count = [0]
-
-        def callback(_):
-            count[0] += 1
         limit = limit or self.KRYLOV_MAXITER
         if lu.dtype != np.float64:
             # a single-precision P: flexible GMRES, whose x is built from the P^-1 v it used
             # (fgmres.py), so the rounding of P's solves does not hide in x
-            x, its = fgmres(shifted, lu.solve, b, self.rtol, limit)
-            count[0] += its
+            x, count = fgmres(shifted, lu.solve, b, self.rtol, limit)
         else:
-            y, info = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=limit, maxiter=1,
-                                      callback=callback, callback_type="pr_norm")
-            x = lu.solve(y)
-        self.krylov_iterations += count[0]
+            op = sp.linalg.LinearOperator((n, n), matvec=lambda y: shifted(lu.solve(y)), dtype=float)
+            counter = [0]
+
+            def callback(_):
+                counter[0] += 1
+            y, _ = sp.linalg.gmres(op, b, rtol=self.rtol, atol=0.0, restart=limit, maxiter=1,
+                                   callback=callback, callback_type="pr_norm")
+            x, count = lu.solve(y), counter[0]
+        self.krylov_iterations += count
         if not np.all(np.isfinite(x)):
             return None
-        r = shifted(x) - b
-        if np.linalg.norm(r) > 1e2 * self.rtol * bnorm:
-            log.debug("Krylov step did not converge in %d iterations; dense tangent", count[0])
+        if np.linalg.norm(shifted(x) - b) > 1e2 * self.rtol * bnorm:
+            log.debug("Krylov step did not converge in %d iterations; dense tangent", count)
             return None
         return x
