@@ -143,7 +143,8 @@ def per_iteration_floor(model, res) -> dict:
     st, lat = model.structure, model.lattice
     x = res.structure.positions
     q = st.restraints.T.T @ (x - st.mesh.nodes - st.restraints.prescribed).ravel()
-    J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]
+    cache = getattr(coupled, "InfluenceCache", None) or coupled._InfluenceCache     # older trees: private
+    J = coupled.coupled_residual(model, 1.0, cache())(q)[1]
     J = J() if callable(J) else J
     K = getattr(J, "K", J)
     sparse_lu.factor(K)                  # the ordering of this pattern, as in the solve

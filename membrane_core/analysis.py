@@ -9,7 +9,8 @@ import numpy as np
 from .aero import vlm
 from .aero.kernels import one_blas_thread
 from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
-from .solve.coupled import AeroelasticModel, CoupledResult, forget_verdicts, solve_coupled
+from .solve.aeroelastic import AeroelasticModel
+from .solve.coupled import CoupledResult, forget_verdicts, solve_coupled
 from .aero.flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
 from .io.mesh import MeshError, element_areas
 from .io.transfer import interpolate

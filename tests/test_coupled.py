@@ -7,8 +7,8 @@ import pytest
 from membrane_core.analysis import build_aeroelastic, solve, solve_rigid
 from membrane_core.io.case import load_case
 from membrane_core.aero import vlm
-from membrane_core.solve.coupled import (_InfluenceCache, aero_jacobian_lattice_part, aero_load_stiffness, aero_solution,
-                                   solve_coupled)
+from membrane_core.solve.aeroelastic import InfluenceCache, aero_solution
+from membrane_core.solve.coupled import aero_jacobian_lattice_part, aero_load_stiffness, solve_coupled
 from membrane_core.aero.flow import boat_axes
 
 from finite_differences import fd_jacobian
@@ -118,7 +118,7 @@ def test_lattice_load_stiffness_is_the_exact_frozen_strength_derivative(cambered
     # is W^T K W (W = identity for the paper lattice).
     model, mesh, x = cambered_sail
     lat = model.lattice
-    sol = aero_solution(model, x, _InfluenceCache())
+    sol = aero_solution(model, x, InfluenceCache())
     W = lat.node_map.toarray() if lat.node_map is not None else np.eye(mesh.n_nodes)
 
     def mesh_loads(xm):
@@ -143,10 +143,10 @@ def test_full_aerodynamic_stiffness_against_finite_differences(cambered_sail):
     n3 = x.size
 
     def loads(xf):
-        sol = aero_solution(model, xf, _InfluenceCache())
+        sol = aero_solution(model, xf, InfluenceCache())
         return vlm.nodal_forces(model.lattice, sol).ravel()
 
-    sol = aero_solution(model, x, _InfluenceCache())
+    sol = aero_solution(model, x, InfluenceCache())
     fd = fd_jacobian(loads, x, 1e-6)
     st = model.structure
     full = aero_load_stiffness(model, st, sol, 1.0, "full").toarray() + aero_jacobian_lattice_part(model, x, sol)
@@ -227,7 +227,7 @@ def test_reduced_lattice_jacobian_equals_the_projected_full_one():
 
     model, mesh = build_aeroelastic(load_case("mainsail", ["mesh.divisions=[4]"]))
     x = mesh.nodes + 0.01 * np.sin(mesh.nodes)           # a non-flat shape
-    cache = _InfluenceCache()
+    cache = InfluenceCache()
     sol = aero_solution(model, x, cache)
     T = model.structure.restraints.T
     full = aero_jacobian_lattice_part(model, x, sol)

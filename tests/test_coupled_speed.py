@@ -7,7 +7,7 @@ import pytest
 from membrane_core import analysis
 from membrane_core.io.case import load_case
 from membrane_core.io.transfer import barycentric_map, interpolate
-from membrane_core.solve import coupled
+from membrane_core.solve import aeroelastic, coupled
 from membrane_core.solve.newton import newton
 from membrane_core.solve.stability import _assess
 
@@ -103,7 +103,7 @@ def test_woodbury_stability_solve_is_the_dense_tangent(monkeypatch):
     r = _solve(model)
     st = model.structure
     q = st.restraints.T.T @ (r.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
-    J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    J = coupled.coupled_residual(model, 1.0, aeroelastic.InfluenceCache())(q)[1]()
     dense = J.toarray()
     solve, sign = J.woodbury(-0.3)
     b = np.random.default_rng(1).standard_normal(J.shape[0])
@@ -144,9 +144,9 @@ def test_follower_stability_test_reuses_the_lattice_factors(monkeypatch):
     warm = _solve(warm_model, first.structure.positions)
     assert warm.converged and warm.influence_builds == 1
     q = warm.structure.q
-    cache = coupled._InfluenceCache()
+    cache = aeroelastic.InfluenceCache()
     x = warm_model.structure.restraints.positions(warm_model.structure.mesh.nodes, q, 1.0)
-    coupled.exact_factors(warm_model, x, cache)
+    aeroelastic.exact_factors(warm_model, x, cache)
     K = coupled.coupled_residual(warm_model, 1.0, cache)(q)[1]()
     exact = _assess(K)
     assert warm.structure.stable == exact.stable
@@ -276,7 +276,7 @@ def test_chord_tail_of_a_warm_coupled_step_gives_the_fresh_tangent_answer(monkey
 
 @pytest.mark.parametrize("rate, along, refined", [(0.03, 0.05, True), (0.3, 0.01, False)])
 def test_refinement_with_a_nearby_lu_reaches_round_off_or_gives_way_to_a_new_lu(rate, along, refined):
-    # coupled.lattice_strengths: the LU of a nearby influence matrix A as the preconditioner
+    # aeroelastic.lattice_strengths: the LU of a nearby influence matrix A as the preconditioner
     # of iterative refinement on A + E. With E = rate A u u^T (|u| = 1) each step cuts the
     # error by exactly `rate`; the right-hand side's small component along u keeps the first
     # residual below REFINE_FIRST. At 0.03 per step (the 4096-element mainsail's tail: 1.7e-3
@@ -293,11 +293,11 @@ def test_refinement_with_a_nearby_lu_reaches_round_off_or_gives_way_to_a_new_lu(
     y += (along * np.linalg.norm(y) - u @ y) * u                # A^-1 b: this fraction along u
     b = A @ y
     first = np.linalg.norm(E @ y) / np.linalg.norm(b)
-    assert first < coupled.REFINE_FIRST
-    gamma = coupled.lattice_strengths(A + E, scipy.linalg.lu_factor(A), b)
+    assert first < aeroelastic.REFINE_FIRST
+    gamma = aeroelastic.lattice_strengths(A + E, scipy.linalg.lu_factor(A), b)
     if refined:
         assert gamma is not None
-        assert np.linalg.norm((A + E) @ gamma - b) <= coupled.REFINE_RTOL * np.linalg.norm(b)
+        assert np.linalg.norm((A + E) @ gamma - b) <= aeroelastic.REFINE_RTOL * np.linalg.norm(b)
     else:
         assert gamma is None
 

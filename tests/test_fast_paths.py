@@ -261,13 +261,13 @@ def test_inexact_newton_forcing_cuts_krylov_iterations_not_the_answer(monkeypatc
 
 
 def test_lattice_tangent_krylov_solve_matches_its_dense_matrix():
-    from membrane_core.solve import coupled
+    from membrane_core.solve import aeroelastic, coupled
     case = load_case("mainsail", ["mesh.divisions=[8]"])
     model, _ = analysis.build_aeroelastic(case)
     res = coupled.solve_coupled(model)
     st = model.structure
     q = st.restraints.T.T @ (res.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
-    K = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    K = coupled.coupled_residual(model, 1.0, aeroelastic.InfluenceCache())(q)[1]()
     assert isinstance(K, coupled.LatticeTangent)
     b = np.random.default_rng(0).standard_normal(K.shape[0])
     x = K.factor(0.0)(b)
@@ -285,7 +285,7 @@ def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_o
     # stalled short of 1e-11 on this mesh and one step formed the dense J)
     import scipy.sparse as sp
 
-    from membrane_core.solve import coupled
+    from membrane_core.solve import aeroelastic, coupled
     model, _ = analysis.build_aeroelastic(load_case("mainsail", ["mesh.divisions=[10]", "solver.stability=false"]))
     dense = []
     real = coupled.LatticeTangent.toarray
@@ -294,7 +294,7 @@ def test_tangent_products_in_single_precision_match_double_and_ill_conditioned_o
     assert r.converged and not dense
     st = model.structure
     q = st.restraints.T.T @ (r.structure.positions - st.mesh.nodes - st.restraints.prescribed).ravel()
-    J = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    J = coupled.coupled_residual(model, 1.0, aeroelastic.InfluenceCache())(q)[1]()
     assert isinstance(J.factors, vlm.Factors) and J.factors.single() is not None
     double = coupled.LatticeTangent(J.K, J.D, J.B, tuple(J.factors))        # a plain tuple: double precision
     for seed in range(3):

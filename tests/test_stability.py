@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from membrane_core.solve import coupled
+from membrane_core.solve import aeroelastic, coupled
 from membrane_core.analysis import build_aeroelastic, solve
 from membrane_core.io.case import load_case
 from membrane_core.solve.coupled import fold_ahead
@@ -76,7 +76,7 @@ def test_loaded_sail_is_stable_and_its_smallest_eigenvalue_is_the_dense_one():
     model, _ = build_aeroelastic(case)
     st = model.structure
     q = st.restraints.T.T @ (r.nodes - st.mesh.nodes - st.restraints.prescribed).ravel()
-    K = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)[1]()
+    K = coupled.coupled_residual(model, 1.0, aeroelastic.InfluenceCache())(q)[1]()
     w = np.linalg.eigvals(K)
     assert r.smallest_eigenvalue == pytest.approx(w.real.min(), rel=1e-7)
     assert solve(case, rigid=True).stable is None
@@ -142,7 +142,7 @@ def test_large_dense_algebra_takes_two_blas_threads_and_the_same_answer(monkeypa
     for label, serial in (("two", False), ("one", True)):
         monkeypatch.setattr(kernels, "_DENSE_WORK", 0.0)
         with analysis.one_blas_thread(), (kernels.serial_dense() if serial else contextlib.nullcontext()):
-            found[label] = coupled.equilibrium_stability(model, q, coupled._InfluenceCache())
+            found[label] = coupled.equilibrium_stability(model, q, aeroelastic.InfluenceCache())
     assert found["two"].stable == found["one"].stable is True
     assert found["two"].determinant_sign == found["one"].determinant_sign == 1
     assert found["two"].smallest_real == pytest.approx(found["one"].smallest_real, rel=1e-8)
@@ -152,9 +152,9 @@ def _mainsail_tangent():
     case = load_case("mainsail", ["mesh.divisions=[8]", "solver.aero_stiffness=full"])
     model, _ = build_aeroelastic(case)
     r = coupled.solve_coupled(model, assess_stability=False)
-    cache = coupled._InfluenceCache()
+    cache = aeroelastic.InfluenceCache()
     st = model.structure
-    coupled.exact_factors(model, st.restraints.positions(st.mesh.nodes, r.structure.q, 1.0), cache)
+    aeroelastic.exact_factors(model, st.restraints.positions(st.mesh.nodes, r.structure.q, 1.0), cache)
     return coupled.coupled_residual(model, 1.0, cache)(r.structure.q)[1]()
 
 

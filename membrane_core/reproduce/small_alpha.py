@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..solve import coupled
+from ..solve.aeroelastic import InfluenceCache
 from ..analysis import build_aeroelastic, solve
 from ..io.case import Case, load_case
 from .common import LATTICE, Settings, _plt, _save
@@ -22,7 +23,7 @@ def coupled_tangent(case: Case, x: np.ndarray) -> tuple[np.ndarray, float]:
     st = model.structure
     rm = st.restraints
     q = rm.T.T @ (x - st.mesh.nodes - rm.prescribed).ravel()
-    r, K, f = coupled.coupled_residual(model, 1.0, coupled._InfluenceCache())(q)
+    r, K, f = coupled.coupled_residual(model, 1.0, InfluenceCache())(q)
     K = K() if callable(K) else K
     K = K.toarray() if hasattr(K, "toarray") else np.asarray(K)
     return K, float(np.linalg.norm(r) / f)
@@ -138,7 +139,7 @@ def study_small_alpha(s: Settings) -> dict:
     case0 = load_case(name, [LATTICE, "flow.alpha_deg=0", "solver.aero_stiffness=full"])
     K0, rel0 = coupled_tangent(case0, build_aeroelastic(case0)[1].nodes)
     model0, _ = build_aeroelastic(case0)
-    r0, _, f0 = coupled.coupled_residual(model0, 1.0, coupled._InfluenceCache())(np.zeros(model0.structure.restraints.n_dof))
+    r0, _, f0 = coupled.coupled_residual(model0, 1.0, InfluenceCache())(np.zeros(model0.structure.restraints.n_dof))
     return {"path": path, "flat": flat, "fold_alpha": fold_estimate(path), "flat0": {**tangent_summary(K0), "residual": float(np.linalg.norm(r0)),
                                                    "f_ref": float(f0), "relative": rel0}}
 

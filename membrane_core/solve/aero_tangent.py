@@ -3,7 +3,7 @@ loads with respect to the node positions, and the reduced `full` tangent kept in
 sparse parts and solved by preconditioned GMRES (docs/coupled.md "The three tangents").
 
 Shapes: n mesh nodes, m lattice elements, s lattice segments, k free dofs. `model` is a
-coupled.AeroelasticModel (lattice, onset, rho), `sol` the vlm.VLMSolution on the shape.
+aeroelastic.AeroelasticModel (lattice, onset, rho), `sol` the vlm.VLMSolution on the shape.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from ..structure.loads import pressure_forces, skew
 from ..structure.model import StructuralModel
 
 if TYPE_CHECKING:
-    from .coupled import AeroelasticModel
+    from .aeroelastic import AeroelasticModel
 
 log = logging.getLogger(__name__)
 
@@ -256,7 +256,7 @@ class LatticeTangent:
         offer it (vlm.Factors.single) and the Krylov tolerance is at least SINGLE_RTOL: it
         reads half the memory, the Krylov steps' main cost at thousands of panels, and its
         relative error (1e-8-1e-7 of J v, measured) is far below that of the earlier shape's
-        A^-1 the iterations already accept (up to REFINE_FIRST = 1e-2, in coupled.py) and
+        A^-1 the iterations already accept (up to REFINE_FIRST = 1e-2, in aeroelastic.py) and
         of the tangent itself. Below SINGLE_RTOL (the last, tightest steps) that rounding
         would stall GMRES short of its tolerance and send the step to the dense tangent, so
         the solve is in double precision there, as are the stability test's dense J

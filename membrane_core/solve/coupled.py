@@ -24,16 +24,13 @@ frozen-lattice outer iterations of lagged.py; Newton's line search is the natura
 monotonicity test (newton.py), and its last step reuses the factorisation it has
 (CHORD_TAIL).
 
-Lattice solves (aero_solution): within `geometry_tolerance` of the shape the cached LU
-was built for (default 1e-3 of the tolerance times the reference chord) the factors are
-reused as they are; beyond it the influence matrix is built and the loop strengths are
-solved to round-off by iterative refinement with the cached LU while that converges fast,
-else with a new LU. The residual is always that of the current shape (docs/coupled.md).
+The lattice is solved on each shape by aeroelastic.aero_solution (the influence LU carried
+within one solve, the strengths always the current shape's; docs/coupled.md).
 """
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -42,12 +39,13 @@ import scipy.sparse.linalg  # noqa: F401  (sp.linalg.spsolve)
 
 from ..aero import vlm
 from ..structure.membrane import membrane_response
+from .aeroelastic import AeroelasticModel, InfluenceCache, aero_solution, exact_factors
 from .aero_tangent import (LatticeTangent, aero_jacobian_lattice_part, aero_load_stiffness,  # noqa: F401
                            lattice_jacobian_factors, lattice_load_stiffness)
 from .lagged import solve_lagged
 from .newton import newton
 from .stability import NEUTRAL, Stability, assess
-from ..structure.model import (DEFAULT_REGULARIZATION, StructuralModel, StructureResult, internal_forces,
+from ..structure.model import (DEFAULT_REGULARIZATION, StructureResult, internal_forces,
                                mode_namer, structure_result)
 from .structural import unstable_reason
 
@@ -59,32 +57,6 @@ FOLD_BUDGET = 20  # Newton iterations per ramp step once the smallest eigenvalue
 WATCHDOG = 1  # full Newton steps a plain-Newton solve may take once against its line search (newton watchdog)
 CHORD_TAIL = 100.0  # within this factor of the tolerance, after a quadratic step, Newton's last
 #                     step reuses the tangent and factorisation it has (newton chord_below)
-
-
-@dataclass(frozen=True, eq=False)
-class AeroelasticModel:
-    """Everything a coupled solve needs; built once per case (analysis.build_aeroelastic)."""
-
-    structure: StructuralModel
-    lattice: vlm.Lattice
-    onset: object
-    rho: float
-    aero_stiffness: str = "follower"
-    geometry_tolerance: float = 1e-12
-    assess_stability: bool = True   # [solver] stability: the test of the converged state
-
-
-@dataclass
-class _InfluenceCache:
-    """The last influence-matrix factorisation and the shape it was built for (one solve)."""
-
-    x: np.ndarray | None = None
-    factors: tuple | None = None
-    aic: np.ndarray | None = None  # the influence matrix itself (the stability test's Woodbury solve)
-    builds: int = 0                # LU factorisations of the influence matrix
-    matrices: int = 0              # influence matrices built (lattice solves)
-    last: tuple | None = None      # (shape, solution) of the last evaluation: a repeat costs nothing
-    latest: tuple | None = None    # (shape, influence matrix) of the last refined solve
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,81 +74,7 @@ class CoupledResult:
     lattice_solves: int = 0        # lattice solves: influence matrices built (with or without a new LU)
 
 
-def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache) -> vlm.VLMSolution:
-    """Lattice loads on shape x. Within the geometry tolerance of the shape the cached
-    factorisation was built for, the factors are reused as they are; beyond it the
-    influence matrix A(x) is built and the loop strengths solved to round-off by iterative
-    refinement preconditioned with the cached LU (lattice_strengths), a new LU only when
-    that does not converge quickly. Either way the strengths are those of the current
-    shape, so the residual is the true one."""
-    lat = model.lattice
-    if cache.last is not None and np.array_equal(cache.last[0], x):
-        return cache.last[1]
-    on = vlm.shape(lat, x, model.onset)          # one geometry for the matrix, rhs and loads
-    b = vlm.rhs(lat, x, model.onset, on=on)
-    if cache.x is not None and np.abs(x - cache.x).max() <= model.geometry_tolerance:
-        gamma = scipy.linalg.lu_solve(cache.factors, b, check_finite=False)
-    else:
-        aic = vlm.influence(lat, x, model.onset, on=on)
-        cache.matrices += 1
-        gamma = None if cache.factors is None else lattice_strengths(aic, cache.factors, b)
-        if gamma is None:
-            cache.aic, cache.factors, cache.x = aic, vlm.factor(aic), x.copy()
-            cache.builds += 1
-            gamma = scipy.linalg.lu_solve(cache.factors, b, check_finite=False)
-        else:
-            cache.latest = (x.copy(), aic)
-    sol = vlm.loads(lat, x, model.onset, model.rho, gamma, factors=cache.factors, on=on)
-    cache.last = (x.copy(), sol)
-    return sol
-
-
-def exact_factors(model: AeroelasticModel, x: np.ndarray, cache: _InfluenceCache) -> None:
-    """Make the cached LU that of shape x (within the geometry tolerance): after refined
-    solves it belongs to an earlier shape, which the iterations tolerate but the stability
-    test of the converged state should not. Uses the influence matrix already built for x."""
-    if cache.x is not None and np.abs(x - cache.x).max() <= model.geometry_tolerance:
-        return
-    if cache.latest is not None and np.array_equal(cache.latest[0], x):
-        aic = cache.latest[1]
-    else:
-        aic = vlm.influence(model.lattice, x, model.onset)
-        cache.matrices += 1
-    cache.aic, cache.factors, cache.x, cache.latest = aic, vlm.factor(aic), x.copy(), None
-    cache.builds += 1
-    if cache.last is not None and np.array_equal(cache.last[0], x):
-        cache.last = (cache.last[0], replace(cache.last[1], factors=cache.factors))
-
-
-REFINE_RTOL = 1e-13      # iterative refinement: relative residual of A gamma = b reached
-REFINE_STEPS = 12        # at most; a step costs O(m^2) against the new LU's O(m^3) (m/9 steps' worth)
-REFINE_FIRST = 1e-2      # the cached LU's first solve must leave at most this relative residual:
-#                          its A^-1 also serves the iterations' tangent (D A^-1 B), whose error it
-#                          then bounds; the stability test refactorises (exact_factors)
-REFINE_RATE = 0.1        # each later step must cut the residual at least tenfold
-
-
-def lattice_strengths(aic: np.ndarray, factors: tuple, b: np.ndarray) -> np.ndarray | None:
-    """gamma with aic gamma = b to REFINE_RTOL, by iterative refinement with the LU
-    factors of an influence matrix of a nearby shape (a chord/Shamanskii reuse: O(m^2)
-    per step against O(m^3) for a new LU); None when the cached LU is too far from aic
-    (first relative residual above REFINE_FIRST), or a step contracts less than REFINE_RATE."""
-    gamma = scipy.linalg.lu_solve(factors, b, check_finite=False)
-    bnorm = float(np.linalg.norm(b)) or 1.0
-    limit = REFINE_FIRST * bnorm
-    for _ in range(REFINE_STEPS):
-        res = b - aic @ gamma
-        rn = float(np.linalg.norm(res))
-        if not np.isfinite(rn) or rn > limit:
-            return None
-        if rn <= REFINE_RTOL * bnorm:
-            return gamma
-        gamma = gamma + scipy.linalg.lu_solve(factors, res, check_finite=False)
-        limit = REFINE_RATE * rn
-    return None
-
-
-def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache):
+def coupled_residual(model: AeroelasticModel, lam: float, cache: InfluenceCache):
     """residual_and_tangent(q) for newton(): (r_q, K_q, f_ref)."""
     st = model.structure
     rmap = st.restraints
@@ -213,7 +111,7 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: _InfluenceCache
     return fun
 
 
-def frozen_lattice_parts(model: AeroelasticModel, lam: float, cache: _InfluenceCache):
+def frozen_lattice_parts(model: AeroelasticModel, lam: float, cache: InfluenceCache):
     """(structural, frozen_lattice) closures of q for lagged.solve_lagged: the structural
     part of the reduced residual T^T (f_int - lam f_applied) with its sparse tangent, and
     the reduced lattice loads lam T^T f_aero at the last evaluated shape with their `full`
@@ -243,7 +141,7 @@ def frozen_lattice_parts(model: AeroelasticModel, lam: float, cache: _InfluenceC
     return structural, frozen_lattice
 
 
-def tension_start(model: AeroelasticModel, lam: float, cache: _InfluenceCache) -> np.ndarray:
+def tension_start(model: AeroelasticModel, lam: float, cache: InfluenceCache) -> np.ndarray:
     """A first guess q for a flat, stress-free membrane: the linear membrane under a
     uniform isotropic tension T loaded by the lattice forces of the flat shape,
     T div grad u = -f. T follows the membrane scaling (strain ~ (w/L)^2, T = Ed strain,
@@ -302,7 +200,7 @@ def fold_ahead(path: list[tuple[float, float]], target: float) -> str:
             f"{lb:.4g} and extrapolates to zero (a fold of the equilibrium path) at load factor {lam_c:.4g}")
 
 
-def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: _InfluenceCache,
+def equilibrium_stability(model: AeroelasticModel, q: np.ndarray, cache: InfluenceCache,
                           lam: float = 1.0) -> Stability | None:
     """Stability of the coupled equilibrium q at load factor lam from its reduced tangent
     (with the case's aerodynamic stiffness; `full` is the complete linearisation). Only
@@ -401,7 +299,7 @@ def solve_coupled(model: AeroelasticModel, x0: np.ndarray | None = None, *, load
     st = model.structure
     rmap = st.restraints
     x_ref = st.mesh.nodes
-    cache = _InfluenceCache()
+    cache = InfluenceCache()
     # starting points, tried in turn at the full load: the given shape x0 (a neighbour's
     # solution; a sweep limits its budget, since a neighbour in another regime - a luffing
     # sail next to a drawing one - can cost more than a fresh start), then a tensioned-

@@ -22,7 +22,8 @@ import numpy as np
 
 from ..aero import vlm
 from ..aero import wake as wake_mod
-from .coupled import AeroelasticModel, CoupledResult, solve_coupled
+from .aeroelastic import AeroelasticModel
+from .coupled import CoupledResult, solve_coupled
 
 TOLERANCE_CHORDS = 1e-2
 FORCE_TOLERANCE = 1e-4
