@@ -38,7 +38,8 @@ from membrane_core.aero import vlm
 from membrane_core.io.case import CaseError
 from membrane_core.cli import main
 from membrane_core.aero.flow import wing_onset
-from membrane_core.io.mesh import MeshError, read_mesh, validate
+from membrane_core.io.mesh import MeshError, validate
+from membrane_core.io.meshfile import read_mesh
 
 SLOW = 10      # the slow profile draws SLOW times the default number of examples
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from membrane_core.io.mesh import MeshError, planform, read_mesh, validate
+from membrane_core.io.mesh import MeshError, planform, validate
+from membrane_core.io.meshfile import read_mesh
 from membrane_core.io.selectors import select
 
 

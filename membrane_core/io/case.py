@@ -652,7 +652,8 @@ def build_mesh(case: Case):
     Refuses (CaseError) a mesh whose solve would not fit the memory limit, before
     generating it, and restraints that contradict each other at a node."""
     from .memory import check_memory, estimated_elements
-    from .mesh import MeshError, planform, read_mesh
+    from .mesh import MeshError, planform
+    from .meshfile import read_mesh
     from .selectors import select
 
     if case.sails:
@@ -682,7 +683,7 @@ def build_mesh(case: Case):
 
 def _designed(case: Case, mesh):
     from .design import apply_design
-    from .mesh import read_mesh
+    from .meshfile import read_mesh
 
     def mould(name: Path):
         return read_mesh(_shipped_file(case, name))

@@ -446,7 +446,3 @@ def mirrored(mesh: Mesh, axis: int = 1) -> Mesh:
     sets = {k: np.union1d(v, image[v]) for k, v in mesh.node_sets.items()}
     return validate(np.vstack([x, x[other] * flip]), np.vstack([mesh.triangles, image[mesh.triangles][:, ::-1]]),
                     sets, source="mirrored mesh")
-
-
-# mesh files (membrane_core/io/meshfile.py), here too for `from membrane_core.io.mesh import read_mesh`
-from .meshfile import read_mesh  # noqa: E402  (meshfile imports Mesh and validate from above)
