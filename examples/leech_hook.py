@@ -27,7 +27,7 @@ from membrane_core import analysis
 from membrane_core.aero import vlm
 from membrane_core.io.case import CaseText, build_mesh, case_from_data, load_case
 from membrane_core.solve.structural import solve_structure
-from membrane_core.structure.model import build_structure
+from membrane_core.structure.from_case import build_structure
 
 TACK = np.array([0.0, 0.0, 1.8])          # the built-in mainsail's corners (mainsail.toml)
 CLEW = np.array([-4.3467, 1.1647, 1.8])

@@ -19,7 +19,8 @@ from .aero.validity import flow_warnings
 from .sail_results import sail_results
 from .aero import viscous
 from .io.sections import sections
-from .structure.model import StructureError, StructureResult, build_structure
+from .structure.from_case import build_structure
+from .structure.model import StructureError, StructureResult
 from .solve.structural import solve_structure
 from .solve.wake_relax import relax_coupled, relax_rigid
 

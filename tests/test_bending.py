@@ -134,7 +134,7 @@ def test_the_built_in_mainsail_carries_its_cloth_bending():
     # [material] bending = 10 N m reaches the structural model of the case (a merge once
     # dropped it, and the mainsail's forces drifted with the mesh again: docs/convergence.md)
     from membrane_core.io.case import build_mesh, load_case
-    from membrane_core.structure.model import build_structure
+    from membrane_core.structure.from_case import build_structure
     case = load_case("mainsail")
     model = build_structure(case, build_mesh(case))
     assert case.material.bending == 10.0

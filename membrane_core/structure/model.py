@@ -266,9 +266,9 @@ def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Seque
                 solver: SolverSpec = SolverSpec(), regularization: float = DEFAULT_REGULARIZATION,
                 check_rigid_modes: bool = True,
                 reinforcements: Sequence[ReinforcementSpec] = (), bending: float = 0.0) -> StructuralModel:
-    """Python-API builder (build_structure is the case-file front end); bending: the cloth's
-    bending stiffness B, N m (a reinforcement patch multiplies it by its factor). Raises
-    StructureError."""
+    """Python-API builder (from_case.build_structure is the case-file front end); bending:
+    the cloth's bending stiffness B, N m (a reinforcement patch multiplies it by its
+    factor). Raises StructureError."""
     ref = reference_geometry(mesh.nodes, mesh.triangles)
     try:
         mat = element_material(material, ref.frames)
@@ -308,17 +308,6 @@ def build_model(mesh: Mesh, material: Isotropic | Orthotropic, restraints: Seque
                            pattern=pattern, tolerance=solver.tolerance, max_iterations=solver.max_iterations,
                            load_steps=solver.load_steps, line_search=solver.line_search,
                            regularization=regularization, bending=cloth)
-
-
-def build_structure(case: Case, mesh: Mesh) -> StructuralModel:
-    """Case + mesh -> StructuralModel. Raises StructureError (one line) for bad input."""
-    if case.sails:
-        from .rig import rig_structure       # a rig: the sails' models assembled (structure/rig.py)
-        return rig_structure(case, mesh)
-    model = build_model(mesh, material_from_spec(case.material), case.restraints, case.cables,
-                        case.load.pressure, case.solver, reinforcements=case.reinforcements,
-                        bending=case.material.bending)
-    return with_battens_and_bend(model, case)
 
 
 def with_battens_and_bend(model: StructuralModel, case: Case) -> StructuralModel:
