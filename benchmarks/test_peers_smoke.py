@@ -137,7 +137,7 @@ def test_peers_agree_on_the_same_lattice_and_match_the_classical_vlm():
     pytest.importorskip("aerosandbox")
     pytest.importorskip("optvl")
     got = _peer_slopes(4, 8)
-    (sa, ka, ra), (sv, kv, rv) = got["aerosandbox"], got["avl(optvl)"]
+    (_, _, ra), (sv, kv, rv) = got["aerosandbox"], got["avl(optvl)"]
     assert abs(ra["CL"] / rv["CL"] - 1) < 1e-6 and abs(ra["CDi_trefftz"] / rv["CDi_trefftz"] - 1) < 1e-6
     assert sv == pytest.approx(REF_SLOPE, rel=0.01)
     assert kv == pytest.approx(REF_K, rel=0.03)

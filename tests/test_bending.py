@@ -7,7 +7,7 @@ Bernoulli beam under a uniform load, w_mid = 5 p L^4 / (384 B) (B per unit width
 import numpy as np
 import pytest
 
-from membrane_core.io.case import MaterialSpec, ReinforcementSpec, RestraintSpec, SolverSpec, parse_case
+from membrane_core.io.case import ReinforcementSpec, RestraintSpec, SolverSpec, parse_case
 from membrane_core.io.mesh import planform
 from membrane_core.solve.structural import solve_structure
 from membrane_core.structure.bending import bending_energy, bending_forces, make_bending, recovered_hessian

@@ -53,7 +53,7 @@ def report(s: Settings, res: dict, times: dict, img: str) -> str:
     add("## Fig. 2: trailing-edge displacement of the triangular sail (AE 10³, α = 20°)\n")
     add(f"![Fig. 2]({img}/fig2_trailing_edge.png)\n")
     ref = f2[-1]
-    add(f"| elements | status (iterations) | max z/c | y/s at max | max |z/c − z/c(finest)| on the finest's y/s |")
+    add("| elements | status (iterations) | max z/c | y/s at max | max |z/c − z/c(finest)| on the finest's y/s |")
     add("|---:|---|---:|---:|---:|")
     for r in f2:
         zi = np.interp(ref["eta"], r["eta"], r["z"])

@@ -39,7 +39,7 @@ def study_fig2(s: Settings) -> list[dict]:
 
 
 def study_fig3_fig4(s: Settings) -> dict:
-    uni, aero, cl_el, rows3, rows4 = [], [], [], [], []
+    uni, aero, rows3, rows4 = [], [], [], []
     for n in s.fig3_n:
         ru = solve(uniform_pressure_case(n))
         ra = solve(sail_case(n))
