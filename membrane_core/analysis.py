@@ -20,7 +20,8 @@ from .sail_results import sail_results
 from .aero import viscous
 from .io.sections import sections
 from .structure.from_case import build_structure
-from .structure.model import StructureError, StructureResult
+from .structure.equilibrium import StructureResult
+from .structure.model import StructureError
 from .solve.structural import solve_structure
 from .solve.wake_relax import relax_coupled, relax_rigid
 

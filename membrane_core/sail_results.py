@@ -16,7 +16,7 @@ from .aero import vlm
 from .io.case import Case, reference_values
 from .io.rigmesh import SailRange, sail_mesh, sail_ranges
 from .structure.materials import SLACK, WRINKLED
-from .structure.model import StructureResult, stress_measures
+from .structure.equilibrium import StructureResult, stress_measures
 
 
 def sail_results(case: Case, mesh, lattice: vlm.Lattice, onset, sol: vlm.VLMSolution, *, q: float,

@@ -15,7 +15,7 @@ from membrane_core.structure.beams import beam_terms
 from membrane_core.structure.cables import cable_response, sliding_bars, sliding_blocks
 from membrane_core.structure.membrane import SparsePattern, element_dofs
 from membrane_core.structure.from_case import build_structure
-from membrane_core.structure.model import full_residual, internal_forces
+from membrane_core.structure.equilibrium import full_residual, internal_forces
 
 HEIGHTS = (4.4, 7.0, 9.6)      # mainsail.toml: the battens' heights, m
 

@@ -11,7 +11,8 @@ import pytest
 from membrane_core.io.case import RestraintSpec, SolverSpec
 from membrane_core.structure.materials import Isotropic
 from membrane_core.io.mesh import planform
-from membrane_core.structure.model import area_percentile, build_model, stress_measures
+from membrane_core.structure.equilibrium import area_percentile, stress_measures
+from membrane_core.structure.model import build_model
 from membrane_core.solve.structural import solve_structure
 
 

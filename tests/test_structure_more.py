@@ -14,7 +14,8 @@ from membrane_core.structure.membrane import SparsePattern, element_dofs
 from membrane_core.io.mesh import Mesh, planform
 from membrane_core.structure.restraints import reactions
 from membrane_core.structure.from_case import build_structure
-from membrane_core.structure.model import StructureError, build_model, full_residual
+from membrane_core.structure.equilibrium import full_residual
+from membrane_core.structure.model import StructureError, build_model
 from membrane_core.solve.structural import solve_structure
 
 SQUARE = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]

@@ -10,7 +10,8 @@ from membrane_core.structure.materials import WRINKLED, Isotropic, element_mater
 from membrane_core.structure.membrane import membrane_response, reference_geometry
 from membrane_core.io.mesh import planform, validate
 from membrane_core.solve.newton import newton
-from membrane_core.structure.model import build_model, reduced_residual
+from membrane_core.structure.equilibrium import reduced_residual
+from membrane_core.structure.model import build_model
 from membrane_core.solve.structural import solve_structure
 
 SQUARE = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]

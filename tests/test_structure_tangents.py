@@ -13,7 +13,8 @@ from membrane_core.structure.materials import (SLACK, TAUT, WRINKLED, Isotropic,
                                      stress_and_tangent)
 from membrane_core.structure.membrane import membrane_response, reference_geometry
 from membrane_core.io.mesh import planform
-from membrane_core.structure.model import build_model, full_residual
+from membrane_core.structure.equilibrium import full_residual
+from membrane_core.structure.model import build_model
 
 from finite_differences import fd_jacobian
 

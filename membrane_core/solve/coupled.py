@@ -45,8 +45,8 @@ from .aero_tangent import (LatticeTangent, aero_jacobian_lattice_part, aero_load
 from .lagged import solve_lagged
 from .newton import newton
 from .stability import NEUTRAL, Stability, assess
-from ..structure.model import (DEFAULT_REGULARIZATION, StructureResult, internal_forces,
-                               mode_namer, structure_result)
+from ..structure.equilibrium import StructureResult, internal_forces, structure_result
+from ..structure.model import DEFAULT_REGULARIZATION, mode_namer
 from .structural import unstable_reason
 
 log = logging.getLogger(__name__)
