@@ -27,6 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import peers  # noqa: E402
 
+from membrane_core.aero import lattice as lattice_mod  # noqa: E402
 from membrane_core.aero import vlm  # noqa: E402
 from membrane_core.aero.flow import wing_axes, wing_onset  # noqa: E402
 from membrane_core.io.mesh import mirrored, planform  # noqa: E402
@@ -60,7 +61,7 @@ def _release_free_heap() -> None:
 
 def time_ours(mesh, symmetry, kind="quarter-chord"):
     onset = wing_onset(1.0, ALPHA)
-    lattice = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
+    lattice = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
     vlm.solve(lattice, mesh.nodes, onset, 1.0)  # warm-up (JIT already cached on disk)
     times = []
     _release_free_heap()

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.aero.flow import wing_axes, wing_onset
 from membrane_core.io.mesh import planform
@@ -37,7 +39,7 @@ def study(grading: str, levels: int) -> dict[str, np.ndarray]:
     rows = []
     for k in 2 ** np.arange(levels):
         mesh = planform(RECT, (3 * k, 8 * k), grading=grading)
-        sol = vlm.solve(vlm.build_lattice(mesh, "trailing_edge", symmetry="y=0"), mesh.nodes, onset, 1.0)
+        sol = vlm.solve(lattice_mod.build_lattice(mesh, "trailing_edge", symmetry="y=0"), mesh.nodes, onset, 1.0)
         qs = 0.5 * mesh.areas.sum()
         cl = sol.force @ lift_dir / qs
         rows.append((mesh.n_elements, cl / 2.0, sol.force @ drag_dir / qs / cl**2, sol.trefftz_drag / qs / cl**2))

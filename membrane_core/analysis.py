@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from .aero import lattice as lattice_mod
+
 from .aero import vlm
 from .aero.kernels import one_blas_thread
 from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
@@ -78,7 +80,7 @@ def lattice_for(case: Case, mesh, onset=None) -> vlm.Lattice:
     onset = onset if onset is not None else onset_for(case)
     check_images(case, onset)
     try:
-        return vlm.build_lattice(mesh, case.aero.trailing_edge, case.aero.symmetry, case.aero.water_plane_z,
+        return lattice_mod.build_lattice(mesh, case.aero.trailing_edge, case.aero.symmetry, case.aero.water_plane_z,
                                  kind=case.aero.lattice, flow=onset.velocity(mesh.nodes))
     except MeshError as exc:
         raise CaseError(f"{case.source}: [aero] {exc}") from None
@@ -283,7 +285,7 @@ def build_aeroelastic(case: Case, mesh=None, *, cache: bool = True) -> tuple[Aer
         mesh, structure, lattice = _cached("model " + _without_flow(case), build)
         onset = onset_for(case)
         check_images(case, onset)
-        lattice = vlm.with_flow(lattice, mesh, onset.velocity(mesh.nodes))
+        lattice = lattice_mod.with_flow(lattice, mesh, onset.velocity(mesh.nodes))
     else:
         mesh, structure, lattice = build()
         onset = onset_for(case)

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for, rig_for, solve_rigid
 from membrane_core.io.case import build_mesh, load_case
@@ -36,12 +38,12 @@ def test_water_plane_image_equals_an_explicitly_mirrored_sail():
     mesh = build_mesh(case)
     onset = onset_for(case)
     rho = case.flow.rho
-    with_plane = vlm.solve(vlm.build_lattice(mesh, "leech", None, 0.0, kind=case.aero.lattice,
+    with_plane = vlm.solve(lattice_mod.build_lattice(mesh, "leech", None, 0.0, kind=case.aero.lattice,
                                              flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
     pair = mirrored(mesh, axis=2)
     assert pair.n_nodes == 2 * mesh.n_nodes  # the tack is 1.8 m above the water: no shared nodes
     np.testing.assert_array_equal(pair.nodes[mesh.n_nodes:, 2], -mesh.nodes[:, 2])
-    explicit = vlm.solve(vlm.build_lattice(pair, "leech", None, None, kind=case.aero.lattice,
+    explicit = vlm.solve(lattice_mod.build_lattice(pair, "leech", None, None, kind=case.aero.lattice,
                                            flow=onset.velocity(pair.nodes)), pair.nodes, onset, rho)
     m = mesh.n_elements
     scale = np.abs(with_plane.gamma).max()
@@ -50,7 +52,7 @@ def test_water_plane_image_equals_an_explicitly_mirrored_sail():
     np.testing.assert_allclose(0.5 * explicit.force[:2], with_plane.force[:2], rtol=1e-9)
     assert abs(explicit.force[2]) <= 1e-9 * np.linalg.norm(explicit.force)  # images cancel Fz
     # without any image the force differs by several per cent: the test has teeth
-    free = vlm.solve(vlm.build_lattice(mesh, "leech", None, None, kind=case.aero.lattice,
+    free = vlm.solve(lattice_mod.build_lattice(mesh, "leech", None, None, kind=case.aero.lattice,
                                        flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
     assert abs(np.linalg.norm(free.force) / np.linalg.norm(with_plane.force) - 1.0) > 0.02
 

@@ -9,6 +9,8 @@ import pytest
 
 from membrane_core import analysis
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.io.case import build_mesh, load_case
 
@@ -58,7 +60,7 @@ def test_vectorised_quarter_chord_map_equals_the_node_loop(name, opts):
         if mi.odd:
             on_plane |= np.linalg.norm(mesh.nodes * np.asarray(mi.scale) + np.asarray(mi.offset) - mesh.nodes,
                                        axis=1) <= tol
-    ref = loop_map(mesh, flow, on_plane, lat.te_sides, vlm._CHORD_SHIFT["quarter-chord"])
+    ref = loop_map(mesh, flow, on_plane, lat.te_sides, lattice_mod._CHORD_SHIFT["quarter-chord"])
     W = lat.node_map.toarray()
     side = np.flatnonzero(np.abs(W - ref).sum(axis=1) > 0)
     # the rows that differ are exactly those the side-edge rule adds 1/4 to (rows sum to 1)
@@ -170,7 +172,7 @@ def test_kernel_results_do_not_depend_on_blocks_or_threads():
     from membrane_core.io.mesh import planform
     mesh = planform([[0, 0, 0], [2, 0, 0], [2.25, 2.25, 0], [2.25, 2.25, 0]], (8, 16))
     onset = wing_onset(1.0, 4.0)
-    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
                             flow=onset.velocity(mesh.nodes))
     xv = lat.lattice_nodes(mesh.nodes)
     cp, nrm, _ = vlm.control_points(lat, xv, onset)

@@ -34,6 +34,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.io.case import CaseError
 from membrane_core.cli import main
@@ -187,7 +189,7 @@ def test_random_meshes_validate_or_fail_cleanly(args):
         assert "\n" not in str(exc)
         return
     try:
-        lattice = vlm.build_lattice(mesh, "trailing_edge")
+        lattice = lattice_mod.build_lattice(mesh, "trailing_edge")
         sol = vlm.solve(lattice, mesh.nodes, wing_onset(10.0, 5.0), 1.2)
     except (MeshError, CaseError) as exc:
         assert "\n" not in str(exc)

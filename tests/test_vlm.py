@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.analysis import solve_rigid
 from membrane_core.io.case import CaseError, load_case
@@ -16,7 +18,7 @@ RECT = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 4.0, 0.0], [0.0, 4.0, 0.0]]     
 
 def coefficients(mesh: Mesh, alpha_deg: float, symmetry: str | None = "y=0", onset=None):
     onset = onset or wing_onset(1.0, alpha_deg)
-    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry)
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry)
     sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
     drag_dir, lift_dir = wing_axes(onset.reference_velocity)
     qs = 0.5 * float(onset.reference_velocity @ onset.reference_velocity) * mesh.areas.sum()
@@ -116,7 +118,7 @@ def test_rigid_rotation_of_the_whole_problem_rotates_the_force():
     ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
     rx = np.array([[1, 0, 0], [0, np.cos(c), -np.sin(c)], [0, np.sin(c), np.cos(c)]])
     rot = rz @ ry @ rx
-    lat = vlm.build_lattice(mesh, "trailing_edge")
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge")
     ref = vlm.solve(lat, mesh.nodes, onset, 1.2)
     turned = vlm.solve(lat, mesh.nodes @ rot.T, UniformOnset(tuple(rot @ onset.reference_velocity)), 1.2)
     np.testing.assert_allclose(turned.force, rot @ ref.force, rtol=0, atol=1e-10 * np.linalg.norm(ref.force))
@@ -175,7 +177,7 @@ def _ellipse(n_chord: int, n_span: int):
 
 def quarter_chord(mesh: Mesh, alpha_deg: float = 2.0, symmetry: str | None = "y=0", kind: str = "quarter-chord"):
     onset = wing_onset(1.0, alpha_deg)
-    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
     sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
     drag_dir, lift_dir = wing_axes(onset.reference_velocity)
     qs = 0.5 * mesh.areas.sum()
@@ -294,7 +296,7 @@ def test_coincident_plates_are_refused_and_close_ones_solved(kind):
         mesh = validate(np.vstack([plate.nodes, plate.nodes + [0.0, 0.0, dz]]),
                         np.vstack([plate.triangles, plate.triangles + plate.n_nodes]),
                         {"trailing_edge": np.concatenate([te, te + plate.n_nodes])})
-        lat = vlm.build_lattice(mesh, "trailing_edge", kind=kind, flow=onset.velocity(mesh.nodes))
+        lat = lattice_mod.build_lattice(mesh, "trailing_edge", kind=kind, flow=onset.velocity(mesh.nodes))
         if singular:
             with pytest.raises(MeshError, match="singular"):
                 vlm.solve(lat, mesh.nodes, onset, rho=1.0)
@@ -309,7 +311,7 @@ def test_refined_single_precision_solve_equals_the_double_precision_lu():
     import scipy.linalg
     mesh = planform(ARROW, (12, 24))
     onset = wing_onset(1.0, 4.0)
-    lat = vlm.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
                             flow=onset.velocity(mesh.nodes))
     A, b = vlm.influence(lat, mesh.nodes, onset), vlm.rhs(lat, mesh.nodes, onset)
     exact = scipy.linalg.solve(A, b)
@@ -381,7 +383,7 @@ def _wing_and_plate_in_its_wake(offset: float, kind: str):
     mesh = validate(np.vstack([wing.nodes, plate.nodes]),
                     np.vstack([wing.triangles, plate.triangles + wing.n_nodes]), {"trailing_edge": te})
     onset = wing_onset(1.0, 5.0)
-    lat = vlm.build_lattice(mesh, "trailing_edge", kind=kind, flow=onset.velocity(mesh.nodes))
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", kind=kind, flow=onset.velocity(mesh.nodes))
     sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
     lift_dir = wing_axes(onset.reference_velocity)[1]
     on_plate = lat.seg_elem[:, 0] >= wing.n_elements

@@ -11,6 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from membrane_core.aero import lattice as lattice_mod
+
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for
 from membrane_core.io.case import build_mesh, load_case
@@ -30,7 +32,7 @@ def test_areas_normals_and_pressure_jump_of_a_flat_wing_away_from_the_origin():
     # paper lattice: loops on the mesh nodes, the pressure jump integrates to the normal
     # force exactly; quarter-chord lattice (loops on moved lattice nodes): within 0.5 %
     for kind, areas_tol, force_tol in (("paper", 1e-12, 1e-12), ("quarter-chord", 0.02, 5e-3)):
-        lattice = vlm.build_lattice(mesh, "trailing_edge", "y=0", kind=kind, flow=onset.velocity(mesh.nodes))
+        lattice = lattice_mod.build_lattice(mesh, "trailing_edge", "y=0", kind=kind, flow=onset.velocity(mesh.nodes))
         sol = vlm.solve(lattice, mesh.nodes, onset, case.flow.rho)
         assert abs(sol.areas.sum() / 0.5 - 1.0) < areas_tol, kind
         n = sol.normals[0]

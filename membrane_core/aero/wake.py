@@ -66,7 +66,7 @@ def straight_wake(lattice, xv: np.ndarray, onset, chord: float, leg_core: float)
 
 def _chain_segments(lattice, xv: np.ndarray):
     """All chain segments: the chain points with their mirror images (c, P, 3) and each
-    copy's sense (c,) (vlm.Lattice.mirror_copies), the segments' ends (S, 2) and the leg
+    copy's sense (c,) (lattice.Lattice.mirror_copies), the segments' ends (S, 2) and the leg
     each belongs to (S,)."""
     p = chain_points(lattice, xv)
     t, k1, _ = p.shape

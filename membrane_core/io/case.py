@@ -85,7 +85,7 @@ class AeroSpec:
     water_plane_z: float | None = None
     reference_area: float | None = None
     reference_chord: float | None = None
-    lattice: str = "quarter-chord"       # vlm.LATTICES: "quarter-chord" (default) or "paper"
+    lattice: str = "quarter-chord"       # aero/lattice.LATTICES: "quarter-chord" (default), "swept" or "paper"
     wake: str = "straight"               # "straight" legs along the onset or "relaxed" (aero/wake.py)
 
 
