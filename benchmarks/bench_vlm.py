@@ -61,7 +61,8 @@ def _release_free_heap() -> None:
 
 def time_ours(mesh, symmetry, kind="quarter-chord"):
     onset = wing_onset(1.0, ALPHA)
-    lattice = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
+    lattice = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind,
+                                        flow=onset.velocity(mesh.nodes))
     vlm.solve(lattice, mesh.nodes, onset, 1.0)  # warm-up (JIT already cached on disk)
     times = []
     _release_free_heap()

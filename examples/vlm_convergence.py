@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.aero.flow import wing_axes, wing_onset
 from membrane_core.io.mesh import planform

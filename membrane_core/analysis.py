@@ -7,7 +7,6 @@ from dataclasses import replace
 import numpy as np
 
 from .aero import lattice as lattice_mod
-
 from .aero import vlm
 from .aero.kernels import one_blas_thread
 from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
@@ -81,7 +80,7 @@ def lattice_for(case: Case, mesh, onset=None) -> vlm.Lattice:
     check_images(case, onset)
     try:
         return lattice_mod.build_lattice(mesh, case.aero.trailing_edge, case.aero.symmetry, case.aero.water_plane_z,
-                                 kind=case.aero.lattice, flow=onset.velocity(mesh.nodes))
+                                         kind=case.aero.lattice, flow=onset.velocity(mesh.nodes))
     except MeshError as exc:
         raise CaseError(f"{case.source}: [aero] {exc}") from None
 

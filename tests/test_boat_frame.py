@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for, rig_for, solve_rigid
 from membrane_core.io.case import build_mesh, load_case
@@ -39,12 +38,12 @@ def test_water_plane_image_equals_an_explicitly_mirrored_sail():
     onset = onset_for(case)
     rho = case.flow.rho
     with_plane = vlm.solve(lattice_mod.build_lattice(mesh, "leech", None, 0.0, kind=case.aero.lattice,
-                                             flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
+                                                     flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
     pair = mirrored(mesh, axis=2)
     assert pair.n_nodes == 2 * mesh.n_nodes  # the tack is 1.8 m above the water: no shared nodes
     np.testing.assert_array_equal(pair.nodes[mesh.n_nodes:, 2], -mesh.nodes[:, 2])
     explicit = vlm.solve(lattice_mod.build_lattice(pair, "leech", None, None, kind=case.aero.lattice,
-                                           flow=onset.velocity(pair.nodes)), pair.nodes, onset, rho)
+                                                   flow=onset.velocity(pair.nodes)), pair.nodes, onset, rho)
     m = mesh.n_elements
     scale = np.abs(with_plane.gamma).max()
     np.testing.assert_allclose(explicit.gamma[:m], with_plane.gamma, rtol=0, atol=1e-9 * scale)
@@ -53,7 +52,7 @@ def test_water_plane_image_equals_an_explicitly_mirrored_sail():
     assert abs(explicit.force[2]) <= 1e-9 * np.linalg.norm(explicit.force)  # images cancel Fz
     # without any image the force differs by several per cent: the test has teeth
     free = vlm.solve(lattice_mod.build_lattice(mesh, "leech", None, None, kind=case.aero.lattice,
-                                       flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
+                                               flow=onset.velocity(mesh.nodes)), mesh.nodes, onset, rho)
     assert abs(np.linalg.norm(free.force) / np.linalg.norm(with_plane.force) - 1.0) > 0.02
 
 

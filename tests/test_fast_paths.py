@@ -10,7 +10,6 @@ import pytest
 from membrane_core import analysis
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.io.case import build_mesh, load_case
 
@@ -173,7 +172,7 @@ def test_kernel_results_do_not_depend_on_blocks_or_threads():
     mesh = planform([[0, 0, 0], [2, 0, 0], [2.25, 2.25, 0], [2.25, 2.25, 0]], (8, 16))
     onset = wing_onset(1.0, 4.0)
     lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
-                            flow=onset.velocity(mesh.nodes))
+                                    flow=onset.velocity(mesh.nodes))
     xv = lat.lattice_nodes(mesh.nodes)
     cp, nrm, _ = vlm.control_points(lat, xv, onset)
     vort = vlm._vortices(lat, xv, onset)

@@ -35,7 +35,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.io.case import CaseError
 from membrane_core.cli import main

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.analysis import solve_rigid
 from membrane_core.io.case import CaseError, load_case
@@ -177,7 +176,8 @@ def _ellipse(n_chord: int, n_span: int):
 
 def quarter_chord(mesh: Mesh, alpha_deg: float = 2.0, symmetry: str | None = "y=0", kind: str = "quarter-chord"):
     onset = wing_onset(1.0, alpha_deg)
-    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind, flow=onset.velocity(mesh.nodes))
+    lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry=symmetry, kind=kind,
+                                    flow=onset.velocity(mesh.nodes))
     sol = vlm.solve(lat, mesh.nodes, onset, rho=1.0)
     drag_dir, lift_dir = wing_axes(onset.reference_velocity)
     qs = 0.5 * mesh.areas.sum()
@@ -312,7 +312,7 @@ def test_refined_single_precision_solve_equals_the_double_precision_lu():
     mesh = planform(ARROW, (12, 24))
     onset = wing_onset(1.0, 4.0)
     lat = lattice_mod.build_lattice(mesh, "trailing_edge", symmetry="y=0", kind="quarter-chord",
-                            flow=onset.velocity(mesh.nodes))
+                                    flow=onset.velocity(mesh.nodes))
     A, b = vlm.influence(lat, mesh.nodes, onset), vlm.rhs(lat, mesh.nodes, onset)
     exact = scipy.linalg.solve(A, b)
     got = vlm.refined_solve(A, b)

@@ -12,7 +12,6 @@ from dataclasses import replace
 import numpy as np
 
 from membrane_core.aero import lattice as lattice_mod
-
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for
 from membrane_core.io.case import build_mesh, load_case

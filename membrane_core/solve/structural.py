@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..structure.equilibrium import StructureResult, reduced_residual, structure_result
-
 from ..structure.model import StructuralModel, mode_namer
 from .newton import newton
 from .stability import Stability, assess
