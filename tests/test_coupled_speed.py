@@ -465,3 +465,78 @@ def test_sparse_lu_gives_the_same_bits_first_time_and_after(monkeypatch):
     chain = analysis.solve(cases[1], x0=x).force
     monkeypatch.setattr(sparse_lu, "_ORDERINGS", type(sparse_lu._ORDERINGS)())
     np.testing.assert_array_equal(analysis.solve(cases[1], x0=x).force, chain)
+
+
+def test_fixed_pattern_products_are_the_sparse_products_and_do_not_depend_on_history():
+    # reduction.ReducedTangents: the reduced tangent T^T K_s T - (W T)^T K_a (W T) and the
+    # lattice factors B (W T), (W T)^T D on patterns found once, against scipy's own sparse
+    # products of the same matrices; a model with another lattice-node map of the same
+    # pattern (its weights changed) reweights the patterns and gets the bits of a fresh build
+    from dataclasses import replace
+
+    import scipy.sparse as sp
+
+    from membrane_core.solve import aero_tangent, reduction
+    from membrane_core.structure.equilibrium import internal_forces
+    reduction._REDUCED.clear()
+    rng = np.random.default_rng(2)
+    for name in ("triangular-sail", "mainsail"):
+        case = load_case(name, ["mesh.divisions=[8]"])
+        model = analysis.build_aeroelastic(case)[0]
+        x = analysis.solve_coupled_case(case)[0].structure.positions
+        W = model.lattice.node_map.copy()
+        W.data = W.data * (1.0 + 0.1 * rng.standard_normal(W.nnz))
+        other = replace(model, lattice=replace(model.lattice, node_map=W))
+        for m in (model, other):
+            st = m.structure
+            T = st.restraints.T
+            sol = aeroelastic.aero_solution(m, x, aeroelastic.InfluenceCache())
+            internal = internal_forces(st, x)
+            rt = reduction.reduced_tangents(m)
+            fresh = reduction.ReducedTangents(m)
+            assert (rt._K is fresh._K) is False and (m is model or rt._K._terms is reduction.reduced_tangents(
+                model)._K._terms)                   # the other model reweights the first one's patterns
+            got = rt.K(internal.tangent_values(), aero_tangent.aero_load_values(m, st, sol, 1.0, "full"))
+            want = (T.T @ (internal.tangent() - aero_tangent.aero_load_stiffness(m, st, sol, 1.0, "full")) @ T)
+            scale = abs(want).max()
+            assert abs(got - want).max() <= 1e-14 * scale
+            values = aero_tangent.jacobian_values(m, sol, rt.pattern)
+            D, B = rt.factors(*values)
+            D0, B0 = aero_tangent.lattice_jacobian_factors(m, x, sol, T)
+            assert abs(D - D0).max() <= 1e-14 * abs(D0).max() and abs(B - B0).max() <= 1e-14 * abs(B0).max()
+            again = fresh.K(internal.tangent_values(), aero_tangent.aero_load_values(m, st, sol, 1.0, "full"))
+            np.testing.assert_array_equal(got.data, again.data)
+            np.testing.assert_array_equal(fresh.factors(*values)[0].data, D.data)
+            # K_s alone and K_a alone share the pattern, so their difference is the whole
+            assert sp.isspmatrix_csr(got)
+            diff = reduction.difference(rt.K(internal.tangent_values(), None),
+                                        rt.aero(aero_tangent.aero_load_values(m, st, sol, 1.0, "full")))
+            np.testing.assert_array_equal(diff.indices, got.indices)
+            assert abs(diff - got).max() <= 1e-14 * scale
+    assert reduction.reduced_tangents(other) is rt
+
+
+def test_fixed_product_of_random_maps_is_the_sparse_product():
+    # FixedProduct against scipy on random patterns with duplicate input entries and maps
+    # with rows of zero to three entries; reweighted maps of the same pattern as well
+    import scipy.sparse as sp
+
+    from membrane_core.solve.reduction import FixedProduct
+    rng = np.random.default_rng(3)
+    rows, cols = rng.integers(0, 40, 500), rng.integers(0, 40, 500)
+    L = sp.random(40, 15, density=0.08, random_state=4, format="csr")
+    R = sp.random(40, 12, density=0.08, random_state=5, format="csr")
+    vals = rng.standard_normal(500)
+    X = sp.coo_matrix((vals, (rows, cols)), shape=(40, 40)).tocsr()
+    r2, c2 = rows % 15, cols % 15                  # a second term with the identity on the left
+    X2 = sp.coo_matrix((vals, (r2, c2)), shape=(15, 15)).tocsr()
+    P = FixedProduct((15, 12), [(rows, cols, L, R), (r2, c2, None, R[:15])])
+    want = L.T @ X @ R + X2 @ R[:15]
+    got = P(vals, vals)
+    assert abs(got - want).max() <= 1e-13 * abs(want).max()
+    L2, R2 = L.copy(), R.copy()
+    L2.data = rng.standard_normal(L.nnz)
+    R2.data = rng.standard_normal(R.nnz)
+    got2 = P.reweighted([(L2, R2), (None, R2[:15])])(vals, vals)
+    want2 = L2.T @ X @ R2 + X2 @ R2[:15]
+    assert abs(got2 - want2).max() <= 1e-13 * abs(want2).max()

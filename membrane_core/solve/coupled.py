@@ -41,9 +41,10 @@ from ..aero import vlm
 from ..structure.membrane import membrane_response
 from .aeroelastic import AeroelasticModel, InfluenceCache, aero_solution, exact_factors
 from .aero_tangent import (LatticeTangent, aero_jacobian_lattice_part, aero_load_stiffness,  # noqa: F401
-                           lattice_jacobian_factors, lattice_load_stiffness)
+                           aero_load_values, jacobian_values, lattice_jacobian_factors, lattice_load_stiffness)
 from .lagged import solve_lagged
 from .newton import newton
+from .reduction import reduced_tangents
 from .stability import NEUTRAL, Stability, assess
 from ..structure.equilibrium import StructureResult, internal_forces, structure_result
 from ..structure.model import DEFAULT_REGULARIZATION, mode_namer
@@ -96,13 +97,13 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: InfluenceCache)
         r_x = f_int - f_ext
 
         def tangent():
-            K = internal.tangent()
-            if kind != "none":
-                K = K - aero_load_stiffness(model, st, sol, lam, kind)
-            K_q = (TT @ K @ T).tocsr()
+            if kind == "none":      # the structure's own pattern: no lattice entries to fill in
+                return (TT @ internal.tangent() @ T).tocsr()
+            rt = reduced_tangents(model)
+            K_q = rt.K(internal.tangent_values(), aero_load_values(model, st, sol, lam, kind))
             if kind != "full":
                 return K_q
-            D, B = lattice_jacobian_factors(model, x, sol, T)
+            D, B = rt.factors(*jacobian_values(model, sol, rt.pattern))
             aic = cache.aic if cache.factors is sol.factors else None
             return LatticeTangent(K_q, (lam * D).tocsr(), B, sol.factors, aic)        # T^T J T
 
@@ -123,20 +124,22 @@ def frozen_lattice_parts(model: AeroelasticModel, lam: float, cache: InfluenceCa
     x_ref = st.mesh.nodes
     applied = lam * rmap.applied_force.ravel()
 
+    rt = reduced_tangents(model)
+
     def structural(q):
         x = rmap.positions(x_ref, q, lam)
         internal = internal_forces(st, x)
 
         def tangent():
-            return (TT @ internal.tangent() @ T).tocsr()
+            return rt.K(internal.tangent_values(), None)
         return TT @ (internal.f - applied), tangent
 
     def frozen_lattice(q):
         x = rmap.positions(x_ref, q, lam)
         sol = aero_solution(model, x, cache)
         F = TT @ (lam * vlm.nodal_forces(model.lattice, sol).ravel())
-        K_a = (TT @ aero_load_stiffness(model, st, sol, lam, "full") @ T).tocsr()
-        D, B = lattice_jacobian_factors(model, x, sol, T)
+        K_a = rt.aero(aero_load_values(model, st, sol, lam, "full"))
+        D, B = rt.factors(*jacobian_values(model, sol, rt.pattern))
         return F, K_a, (lam * D).tocsr(), B, sol.factors
     return structural, frozen_lattice
 

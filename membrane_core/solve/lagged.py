@@ -32,6 +32,7 @@ import scipy.linalg
 
 from .aero_tangent import LatticeTangent
 from .newton import NewtonResult, newton
+from .reduction import difference
 
 log = logging.getLogger(__name__)
 
@@ -87,7 +88,7 @@ def solve_lagged(true_residual: Callable, structural: Callable, frozen_lattice: 
             r_s, K_s = structural(p)
             dp = p - q_k
             r_in = r_s - F - K_a @ dp - D @ scipy.linalg.lu_solve(factors, B @ dp, check_finite=False)
-            return r_in, (lambda: LatticeTangent((K_s() - K_a).tocsr(), D, B, factors, reuse=reuse)), f_ref
+            return r_in, (lambda: LatticeTangent(difference(K_s(), K_a), D, B, factors, reuse=reuse)), f_ref
 
         inner_tol = max(0.1 * tol, INNER_FRACTION * norm / f_ref)
         inner = newton(model, q_k, tol=inner_tol, max_iter=min(inner_max, max_steps - iterations),

@@ -9,7 +9,10 @@ the ordering, 15.1 ms for the same elimination with it given, the fill equal). S
 factorisation of a pattern keeps its ordering, and every factorisation, the first one
 included, factors the symmetrically permuted matrix in that order. The ordering is a
 function of the pattern alone, so a result does not depend on which matrices were
-factorised before. (The first factorisation used to return the ordering run's own LU,
+factorised before. With the ordering the pattern keeps where each entry of the permuted
+matrix sits in A's data, so a factorisation gathers its data instead of permuting and
+converting A (2.7 ms of a 15.9 ms factorisation at 1542 dofs, measured). (The first
+factorisation used to return the ordering run's own LU,
 whose round-off differs: a solve in a fresh process then differed from the same solve
 after others, by 1e-14 of the force, and a resumed sweep was not byte-identical.)
 """
@@ -42,24 +45,40 @@ class TangentLU:
         return x
 
 
-def _key(A: sp.csc_matrix) -> tuple:
+def _key(A: sp.csr_matrix) -> tuple:
     return A.shape[0], A.nnz, hash(A.indptr.tobytes()), hash(A.indices.tobytes())
 
 
 def factor(A, single: bool = False) -> TangentLU:
     """Sparse LU of A (sparse, square); RuntimeError as scipy's splu when A is singular.
     single: factorise A in single precision (its solves return float64)."""
-    A = sp.csc_matrix(A)
-    A.sort_indices()
+    A = sp.csr_matrix(A)
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
     key = _key(A)
-    p = _ORDERINGS.get(key)
-    if p is None:
-        p = np.argsort(spla.splu(A, permc_spec="MMD_AT_PLUS_A", **_OPTIONS).perm_c)
-        _ORDERINGS[key] = p
+    hit = _ORDERINGS.get(key)
+    if hit is None:
+        hit = _ordering(A)
+        _ORDERINGS[key] = hit
         if len(_ORDERINGS) > _KEEP:
             _ORDERINGS.popitem(last=False)
     else:
         _ORDERINGS.move_to_end(key)
-    M = A[p][:, p].tocsc()
+    p, gather, indices, indptr = hit
     dtype = np.float32 if single else np.float64
-    return TangentLU(spla.splu(M.astype(dtype, copy=False), permc_spec="NATURAL", **_OPTIONS), p, dtype)
+    M = sp.csc_matrix((A.data[gather].astype(dtype), indices, indptr), shape=A.shape)
+    return TangentLU(spla.splu(M, permc_spec="NATURAL", **_OPTIONS), p, dtype)
+
+
+def _ordering(A: sp.csr_matrix) -> tuple:
+    """(p, gather, indices, indptr) for A's pattern: the ordering p (SuperLU's on A^T + A),
+    and the CSC pattern of A[p][:, p] with the position in A.data of each of its entries,
+    so that a factorisation gathers its data instead of permuting A."""
+    C = A.tocsc()
+    C.sort_indices()
+    p = np.argsort(spla.splu(C, permc_spec="MMD_AT_PLUS_A", **_OPTIONS).perm_c)
+    # the entries' positions, carried as data (shifted by one: no entry is an exact zero)
+    where = sp.csr_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
+    P = where[p][:, p].tocsc()
+    P.sort_indices()
+    return p, P.data.astype(np.int64) - 1, P.indices, P.indptr

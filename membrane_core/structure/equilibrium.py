@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
+import scipy.sparse as sp
 
 from .beams import beam_terms, bending_moments
 from .bending import bending_forces
@@ -20,8 +21,6 @@ from .model import StructuralModel
 from .restraints import reactions
 
 if TYPE_CHECKING:
-    import scipy.sparse as sp
-
     from ..solve.stability import Stability
 
 
@@ -91,10 +90,16 @@ class InternalForces:
     def tangent(self, membrane_minus: np.ndarray | None = None) -> sp.csr_matrix:
         """The stiffness; membrane_minus (m, 9, 9) N/m is subtracted from the element
         blocks before they are assembled (the pressure's load stiffness)."""
+        pattern = self._parts[0].tangent_pattern
+        return sp.csr_matrix((self.tangent_values(membrane_minus), pattern.indices, pattern.indptr),
+                             shape=(pattern.n, pattern.n))
+
+    def tangent_values(self, membrane_minus: np.ndarray | None = None) -> np.ndarray:
+        """The data of tangent() on the model's tangent_pattern."""
         model, x, Kc, Kb = self._parts
         Km = self.membrane.stiffness if membrane_minus is None else self.membrane.stiffness - membrane_minus
         sliding = [k[None] for k in sliding_blocks(model.cables, x)]
-        return model.tangent_pattern.assemble([Km, Kc, *sliding, *Kb])
+        return model.tangent_pattern.values([Km, Kc, *sliding, *Kb])
 
 
 def internal_forces(model: StructuralModel, x: np.ndarray, tangent: bool = True) -> InternalForces:

@@ -190,11 +190,15 @@ class SparsePattern:
 
     def assemble(self, blocks: list[np.ndarray]) -> sp.csr_matrix:
         """blocks: list of (m_g, k_g, k_g) element matrices in the order of from_blocks."""
+        return sp.csr_matrix((self.values(blocks), self.indices, self.indptr), shape=(self.n, self.n))
+
+    def values(self, blocks: list[np.ndarray]) -> np.ndarray:
+        """The data array (nnz,) of assemble(blocks), in the order of `indices`."""
         vals = np.concatenate([b.ravel() for b in blocks]) if blocks else np.zeros(0)
         data = np.bincount(self.index, weights=vals, minlength=len(self.indices))
         if self.constant is not None:
             data += self.constant
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        return data
 
 
 def assemble_vector(dofs: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
