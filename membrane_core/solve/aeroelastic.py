@@ -36,7 +36,8 @@ class AeroelasticModel:
 
 @dataclass
 class InfluenceCache:
-    """The last influence-matrix factorisation and the shape it was built for (one solve)."""
+    """The last influence-matrix factorisation and the shape it was built for, and the last
+    evaluations of the lattice and the structure (one solve)."""
 
     x: np.ndarray | None = None
     factors: tuple | None = None
@@ -45,6 +46,7 @@ class InfluenceCache:
     matrices: int = 0              # influence matrices built (lattice solves)
     last: tuple | None = None      # (shape, solution) of the last evaluation: a repeat costs nothing
     latest: tuple | None = None    # (shape, influence matrix) of the last refined solve
+    internal: tuple | None = None  # (shape, InternalForces) of the structure's last evaluation (coupled.py)
 
 
 def aero_solution(model: AeroelasticModel, x: np.ndarray, cache: InfluenceCache) -> vlm.VLMSolution:

@@ -75,6 +75,17 @@ class CoupledResult:
     lattice_solves: int = 0        # lattice solves: influence matrices built (with or without a new LU)
 
 
+def structure_at(st, x: np.ndarray, cache: InfluenceCache):
+    """internal_forces(st, x), kept in the solve's cache: the frozen-lattice iterations
+    evaluate the true residual where their structural solve stopped, and the stability
+    test where the solve did."""
+    if cache.internal is not None and np.array_equal(cache.internal[0], x):
+        return cache.internal[1]
+    internal = internal_forces(st, x)
+    cache.internal = (x.copy(), internal)
+    return internal
+
+
 def coupled_residual(model: AeroelasticModel, lam: float, cache: InfluenceCache):
     """residual_and_tangent(q) for newton(): (r_q, K_q, f_ref)."""
     st = model.structure
@@ -91,7 +102,7 @@ def coupled_residual(model: AeroelasticModel, lam: float, cache: InfluenceCache)
     def fun(q):
         x = rmap.positions(x_ref, q, lam)
         sol = aero_solution(model, x, cache)
-        internal = internal_forces(st, x)
+        internal = structure_at(st, x, cache)
         f_int = internal.f
         f_ext = lam * (vlm.nodal_forces(model.lattice, sol).ravel() + rmap.applied_force.ravel())
         r_x = f_int - f_ext
@@ -128,7 +139,7 @@ def frozen_lattice_parts(model: AeroelasticModel, lam: float, cache: InfluenceCa
 
     def structural(q):
         x = rmap.positions(x_ref, q, lam)
-        internal = internal_forces(st, x)
+        internal = structure_at(st, x, cache)
 
         def tangent():
             return rt.K(internal.tangent_values(), None)

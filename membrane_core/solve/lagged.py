@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 
 INNER_FRACTION = 1e-2   # inner solve to this fraction of the current true residual
 OUTER_CONTRACTION = 0.5  # an outer step must at least halve the true residual
-REUSE_BELOW = 1e-4      # below this true residual the inner steps precondition GMRES with the last
+REUSE_BELOW = 3e-3      # below this true residual the inner steps precondition GMRES with the last
 #                         sparse LU made (LatticeTangent reuse): the shape moves by micrometres there
 
 
