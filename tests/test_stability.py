@@ -247,3 +247,67 @@ def test_a_verdict_is_taken_only_for_the_same_state_of_the_same_model():
     assert coupled.known_verdict(other, q) is None                        # in another wind
     analysis.clear_model_cache()
     assert coupled.known_verdict(model, q) is None
+
+
+def _recording_factor(monkeypatch):
+    """sparse_lu.factor, recording the precision of every factorisation."""
+    from membrane_core.solve import sparse_lu
+    made, factor = [], sparse_lu.factor
+
+    def recorded(A, single=False):
+        made.append(single)
+        return factor(A, single)
+    monkeypatch.setattr(sparse_lu, "factor", recorded)
+    return made
+
+
+def test_sparse_tangent_is_tested_in_single_precision_when_clearly_stable(monkeypatch):
+    # a sparse tangent of at least SINGLE_SPARSE_MIN_DOFS dofs (here: any) is tested with a
+    # single-precision LU first: the triangular sail's `follower` tangent, clearly stable,
+    # is decided there, with its smallest eigenvalue within 1e-7 of the scale of the dense
+    # eigenvalues (numpy; measured at 1024 elements: 5e-10) and no double-precision LU made
+    from membrane_core.solve import stability
+    case = load_case("triangular-sail", ["mesh.divisions=[10]"])
+    r = solve(case)
+    model, _ = build_aeroelastic(case)
+    assert model.aero_stiffness == "follower"
+    st = model.structure
+    q = st.restraints.T.T @ (r.nodes - st.mesh.nodes - st.restraints.prescribed).ravel()
+    K = coupled.coupled_residual(model, 1.0, aeroelastic.InfluenceCache())(q)[1]()
+    assert sp.issparse(K)
+    monkeypatch.setattr(stability, "SINGLE_SPARSE_MIN_DOFS", 0)
+    made = _recording_factor(monkeypatch)
+    s = assess(K)
+    dense = np.linalg.eigvals(K.toarray()).real.min()
+    assert made == [True]
+    assert s.stable and s.determinant_sign == 1 and abs(s.smallest_real - dense) < 1e-7 * s.scale
+    assert s.smallest_real > 100 * stability.SINGLE_MARGIN * s.scale
+
+
+@pytest.mark.parametrize("smallest", [-0.5, 1e-4])
+def test_sparse_tangent_unstable_or_near_neutral_is_decided_in_double_precision(monkeypatch, smallest):
+    # unstable (an eigenvalue -0.5) or within SINGLE_MARGIN of neutral (1e-4, scale ~2.6e5):
+    # the single-precision verdict is not taken; the double-precision test decides, with
+    # the bits of a test made in double precision alone
+    from membrane_core.solve import stability
+    w = np.r_[smallest, np.linspace(10.0, 1e6, 38)]
+    K = sp.csr_matrix(spectrum_matrix(w))
+    ref = assess(K)
+    monkeypatch.setattr(stability, "SINGLE_SPARSE_MIN_DOFS", 0)
+    made = _recording_factor(monkeypatch)
+    s = assess(K)
+    assert made == [True, False]
+    assert s.smallest == ref.smallest and s.stable == ref.stable and s.determinant_sign == ref.determinant_sign
+    assert abs(s.smallest_real - smallest) < 1e-12 * s.scale
+
+
+def test_permutation_sign_is_the_determinant_of_the_permutation_matrix():
+    from membrane_core.solve.stability import _perm_sign
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 40):
+        for _ in range(20):
+            p = rng.permutation(n)
+            P = np.zeros((n, n))
+            P[np.arange(n), p] = 1.0
+            assert _perm_sign(p) == round(np.linalg.det(P))
+    assert _perm_sign(np.arange(9)) == 1 and _perm_sign(np.r_[1, 0, np.arange(2, 9)]) == -1

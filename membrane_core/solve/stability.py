@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import connected_components
 
 from ..aero.kernels import lu_factor
 from . import sparse_lu
@@ -51,6 +52,12 @@ WOODBURY_MIN_DOFS = 8000
 # scale, 100 times that error; an unstable, near-neutral or unconverged one is decided in
 # double precision, so every loss of stability (a fold, luffing) is found as before.
 SINGLE_MIN_DOFS = 1000
+# A sparse tangent (the `none` and `follower` ones) of at least this many dofs is tested
+# first with a single-precision sparse LU, accepted by the same rule. Measured on the
+# triangular sail at 1024 elements (1542 dofs): LU 17.5 -> 13.7 ms and 30 -> 21 solves
+# (12.5 -> 9.8 ms); the smallest eigenvalue 4.019889 against 4.019937 N/m, 5e-10 of the
+# scale (1.0e5 N/m).
+SINGLE_SPARSE_MIN_DOFS = 500
 SINGLE_MARGIN = 1e-6
 SINGLE_ARPACK_TOL = 1e-6
 SINGLE_ARPACK_RESTARTS = 100
@@ -85,20 +92,15 @@ def _det_sign_sparse(lu) -> int:
 
 
 def _perm_sign(p: np.ndarray) -> int:
+    """The sign of the permutation p: (-1)^(n - its number of cycles), the cycles counted as
+    the connected components of the graph i -> p[i]."""
     p = np.asarray(p)
-    seen = np.zeros(len(p), bool)
-    sign = 1
-    for i in range(len(p)):
-        if seen[i]:
-            continue
-        j, length = i, 0
-        while not seen[j]:
-            seen[j] = True
-            j = p[j]
-            length += 1
-        if length % 2 == 0:
-            sign = -sign
-    return sign
+    n = len(p)
+    if n == 0 or np.array_equal(p, np.arange(n)):
+        return 1
+    graph = sp.csr_matrix((np.ones(n), (np.arange(n), p)), shape=(n, n))
+    cycles = connected_components(graph, directed=True, connection="weak", return_labels=False)
+    return -1 if (n - cycles) % 2 else 1
 
 
 def assess(K) -> Stability | None:
@@ -144,6 +146,9 @@ def _assess(K) -> Stability:
         op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     elif sp.issparse(K):
         A = (K - shift * sp.identity(n, format="csc")).tocsc()
+        found = _single_sparse(A, scale, shift) if n >= SINGLE_SPARSE_MIN_DOFS else None
+        if found is not None:
+            return found
         lu = sparse_lu.factor(A)
         det_sign = _det_sign_sparse(lu.lu)
         op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
@@ -200,6 +205,25 @@ def _single(J: np.ndarray) -> Stability | None:
     shift = -1e-9 * scale
     J[np.diag_indices(n)] -= np.float32(shift)
     op, det_sign = _dense_inverse(J)
+    return _single_verdict(op, n, det_sign, scale, shift)
+
+
+def _single_sparse(A: sp.csc_matrix, scale: float, shift: float) -> Stability | None:
+    """The test with a single-precision sparse LU of A = K - shift I, by the rule of
+    _single_verdict; None also when A does not factor in single precision."""
+    n = A.shape[0]
+    try:
+        lu = sparse_lu.factor(A, single=True)
+    except RuntimeError:
+        return None
+    return _single_verdict(spla.LinearOperator((n, n), matvec=lu.solve, dtype=float), n, _det_sign_sparse(lu.lu),
+                           scale, shift)
+
+
+def _single_verdict(op, n: int, det_sign: int, scale: float, shift: float) -> Stability | None:
+    """The verdict from a single-precision shift-invert operator op = (K - shift)^-1 and the
+    sign of det K from the same factorisation: accepted only when stable with the smallest
+    eigenvalue above SINGLE_MARGIN of the scale; None otherwise (_single)."""
     try:
         # ARPACK's tolerance on mu: 1e-6, where single-precision rounding of the operator
         # (about 1e-7 of its output) still lets the Ritz values converge; a few restarts
