@@ -184,8 +184,9 @@ def lattice_load_stiffness(model: "AeroelasticModel", x: np.ndarray, sol: vlm.VL
     p = xv[tri]
     nrm, area = sol.normals, sol.areas
     sides = [p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]]
-    proj = np.eye(3) - nrm[:, :, None] * nrm[:, None, :]                          # (m, 3, 3)
-    dn = np.concatenate([proj @ skew(e) for e in sides], axis=2) / (2.0 * area)[:, None, None]  # (m, 3, 9)
+    # (I - n n^T) [e]x = [e]x - n (n x e)^T, since n . (e x u) = (n x e) . u
+    dn = np.concatenate([skew(e) - nrm[:, :, None] * np.cross(nrm, e)[:, None, :] for e in sides],
+                        axis=2) / (2.0 * area)[:, None, None]                     # (m, 3, 9)
     a, b = xv[lat.seg_nodes[:, 0]], xv[lat.seg_nodes[:, 1]]
     rho = model.rho
     g = rho * np.cross(sol.midpoint_velocity, b - a)                              # (s, 3)
@@ -201,11 +202,9 @@ def lattice_load_stiffness(model: "AeroelasticModel", x: np.ndarray, sol: vlm.VL
         # local positions of the segment's end nodes within element e
         la = np.argmax(tri[e] == lat.seg_nodes[s, 0][:, None], axis=1)
         lb = np.argmax(tri[e] == lat.seg_nodes[s, 1][:, None], axis=1)
-        dF = np.zeros((len(s), 3, 9))                     # d(gamma g_s)/dx_e
-        rows = np.arange(len(s))
-        for c in range(3):
-            dF[rows, :, 3 * lb + c] += (gam[:, None] * gv[s, :, c])
-            dF[rows, :, 3 * la + c] -= (gam[:, None] * gv[s, :, c])
+        # d(gamma g_s)/dx_e (len(s), 3, 9): gamma dg/dl on the columns of node lb, minus on la's
+        ends = (np.arange(3) == lb[:, None]).astype(float) - (np.arange(3) == la[:, None])
+        dF = ((gam[:, None, None] * gv[s])[:, :, None, :] * ends[:, None, :, None]).reshape(len(s), 3, 9)
         F = gam[:, None] * g[s]
         ne, dne = nrm[e], dn[e]
         w = share[s]
