@@ -11,6 +11,7 @@ from .aero import vlm
 from .aero.kernels import one_blas_thread
 from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
 from .solve.aeroelastic import AeroelasticModel
+from .solve import reduction
 from .solve.coupled import CoupledResult, forget_verdicts, solve_coupled
 from .aero.flow import BoatOnset, apparent_onset, boat_axes, heel_rotation, wing_axes, wing_onset
 from .io.mesh import MeshError, element_areas
@@ -245,10 +246,12 @@ def _without_flow(case: Case) -> str:
 
 
 def clear_model_cache() -> None:
-    """Forget the cached models (the next build starts from the case) and the stability
-    verdicts kept with them (coupled.known_verdict)."""
+    """Forget the cached models (the next build starts from the case), the stability
+    verdicts kept with them (coupled.known_verdict) and their reduced tangents' patterns
+    (reduction.reduced_tangents)."""
     _MODELS.clear()
     forget_verdicts()
+    reduction.forget()
 
 
 def _cached(key: str, build):

@@ -218,6 +218,11 @@ def reduced_tangents(model: "AeroelasticModel") -> ReducedTangents:
     return rt
 
 
+def forget() -> None:
+    """Drop the kept ReducedTangents (analysis.clear_model_cache)."""
+    _REDUCED.clear()
+
+
 def difference(A: sp.csr_matrix, B: sp.csr_matrix) -> sp.csr_matrix:
     """A - B, on A's pattern when B has the same (ReducedTangents' products): no pattern is
     merged and no entry dropped."""
