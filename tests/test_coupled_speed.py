@@ -476,7 +476,7 @@ def test_fixed_pattern_products_are_the_sparse_products_and_do_not_depend_on_his
 
     import scipy.sparse as sp
 
-    from membrane_core.solve import aero_tangent, reduction
+    from membrane_core.solve import aero_tangent, lattice_factors, reduction
     from membrane_core.structure.equilibrium import internal_forces
     reduction._REDUCED.clear()
     rng = np.random.default_rng(2)
@@ -500,9 +500,9 @@ def test_fixed_pattern_products_are_the_sparse_products_and_do_not_depend_on_his
             want = (T.T @ (internal.tangent() - aero_tangent.aero_load_stiffness(m, st, sol, 1.0, "full")) @ T)
             scale = abs(want).max()
             assert abs(got - want).max() <= 1e-14 * scale
-            values = aero_tangent.jacobian_values(m, sol, rt.pattern)
+            values = lattice_factors.jacobian_values(m, sol, rt.pattern)
             D, B = rt.factors(*values)
-            D0, B0 = aero_tangent.lattice_jacobian_factors(m, x, sol, T)
+            D0, B0 = lattice_factors.lattice_jacobian_factors(m, x, sol, T)
             assert abs(D - D0).max() <= 1e-14 * abs(D0).max() and abs(B - B0).max() <= 1e-14 * abs(B0).max()
             again = fresh.K(internal.tangent_values(), aero_tangent.aero_load_values(m, st, sol, 1.0, "full"))
             np.testing.assert_array_equal(got.data, again.data)

@@ -41,7 +41,8 @@ from ..aero import vlm
 from ..structure.membrane import membrane_response
 from .aeroelastic import AeroelasticModel, InfluenceCache, aero_solution, exact_factors
 from .aero_tangent import (LatticeTangent, aero_jacobian_lattice_part, aero_load_stiffness,  # noqa: F401
-                           aero_load_values, jacobian_values, lattice_jacobian_factors, lattice_load_stiffness)
+                           aero_load_values, lattice_load_stiffness)
+from .lattice_factors import jacobian_values, lattice_jacobian_factors  # noqa: F401
 from .lagged import solve_lagged
 from .newton import newton
 from .reduction import reduced_tangents

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from .aero_tangent import jacobian_pattern
+from .lattice_factors import jacobian_pattern
 
 if TYPE_CHECKING:
     from .aeroelastic import AeroelasticModel
@@ -136,7 +136,7 @@ class ReducedTangents:
         K(K_s, K_a) = T^T K_s T - M^T K_a M    (k, k)
     with K_s on the structure's tangent_pattern and K_a the lattice's load stiffness on
     its element pattern (structure.pattern, lattice nodes); factors() gives B M (m, k) and
-    M^T D (k, m) from the lattice factors' values (aero_tangent.jacobian_values). K_s
+    M^T D (k, m) from the lattice factors' values (lattice_factors.jacobian_values). K_s
     alone, K_a alone and their difference share one pattern."""
 
     def __init__(self, model: "AeroelasticModel", like: "ReducedTangents | None" = None):
