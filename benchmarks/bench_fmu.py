@@ -352,7 +352,8 @@ def main() -> None:
         t0 = time.perf_counter()
         path = build(case, tmp / f"MembraneWing-{label}.fmu")
         meshes[label] = {"fmu": path, "build_s": time.perf_counter() - t0}
-    from membrane_core.io.case import build_mesh, load_case
+    from membrane_core.io.case_mesh import build_mesh
+    from membrane_core.io.case import load_case
     for label, case in cases:
         m = build_mesh(load_case(case))
         meshes[label].update(nodes=m.n_nodes, elements=m.n_elements)

@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_structure_physics import disc, hencky_coefficient  # noqa: E402
 
-from membrane_core.io.case import RestraintSpec, SolverSpec  # noqa: E402
+from membrane_core.io.case_schema import RestraintSpec, SolverSpec  # noqa: E402
 from membrane_core.structure.materials import Isotropic  # noqa: E402
 from membrane_core.structure.model import build_model  # noqa: E402
 from membrane_core.solve.structural import solve_structure

@@ -25,7 +25,8 @@ from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
 
 from membrane_core import analysis
 from membrane_core.aero import vlm
-from membrane_core.io.case import CaseText, build_mesh, case_from_data, load_case
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import CaseText, case_from_data, load_case
 from membrane_core.solve.structural import solve_structure
 from membrane_core.structure.from_case import build_structure
 

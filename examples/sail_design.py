@@ -26,7 +26,7 @@ import numpy as np
 
 from membrane_core import load_case
 from membrane_core.analysis import solve
-from membrane_core.io.case import build_mesh
+from membrane_core.io.case_mesh import build_mesh
 from membrane_core.io.design import stripe_values
 from membrane_core.io.sections import section_points, sections
 

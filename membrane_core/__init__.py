@@ -6,7 +6,8 @@ coupled to large-displacement constant-strain membrane triangles, solved by Newt
 """
 __version__ = "0.1.0"
 
-from .io.case import Case, CaseError, load_case  # noqa: E402
+from .io.case_schema import Case, CaseError  # noqa: E402
+from .io.case import load_case  # noqa: E402
 from .io.mesh import Mesh, MeshError  # noqa: E402
 
 __all__ = ["Case", "CaseError", "Mesh", "MeshError", "load_case", "__version__"]

@@ -9,7 +9,8 @@ import numpy as np
 from .aero import lattice as lattice_mod
 from .aero import vlm
 from .aero.kernels import one_blas_thread
-from .io.case import SEQUENCING, Case, CaseError, FlowSpec, build_mesh, reference_values
+from .io.case_schema import SEQUENCING, Case, CaseError, FlowSpec
+from .io.case_mesh import build_mesh, reference_values
 from .solve.aeroelastic import AeroelasticModel
 from .solve import reduction
 from .solve.coupled import CoupledResult, forget_verdicts, solve_coupled

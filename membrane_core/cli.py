@@ -9,7 +9,8 @@ import logging
 import sys
 
 from . import __version__
-from .io.case import CaseError, builtin_cases, load_case
+from .io.case_schema import CaseError
+from .io.case import builtin_cases, load_case
 from .io.mesh import MeshError
 from .io.outputs import check_output_path, one_line
 from .structure.model import StructureError

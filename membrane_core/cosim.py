@@ -19,7 +19,7 @@ import numpy as np
 
 from .aero.flow import heel_rotation
 from .analysis import solve
-from .io.case import Case
+from .io.case_schema import Case
 from .io.results import Result
 
 log = logging.getLogger(__name__)

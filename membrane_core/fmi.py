@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 
 from . import cosim
-from .io.case import Case, CaseError, build_mesh, load_case
+from .io.case_schema import Case, CaseError
+from .io.case_mesh import build_mesh
+from .io.case import load_case
 from .io.mesh import MeshError
 from .structure.model import StructureError
 

@@ -34,7 +34,8 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from . import __version__
-from .io.case import CaseError, load_case
+from .io.case_schema import CaseError
+from .io.case import load_case
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKER = ROOT / "fmu_src" / "MembraneWing.py"

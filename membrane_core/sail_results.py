@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from .aero import vlm
-from .io.case import Case, reference_values
+from .io.case_schema import Case
+from .io.case_mesh import reference_values
 from .io.rigmesh import SailRange, sail_mesh, sail_ranges
 from .structure.materials import SLACK, WRINKLED
 from .structure.equilibrium import StructureResult, stress_measures

@@ -29,7 +29,9 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from .io.case import CaseError, CaseText, build_mesh, load_case, parse_value
+from .io.case_schema import CaseError
+from .io.case_mesh import build_mesh
+from .io.case import CaseText, load_case, parse_value
 from .io.mesh import MeshError
 from .structure.model import StructureError
 from .sweep_dask import WORKER_TIMEOUT, ClusterError, run_on_dask

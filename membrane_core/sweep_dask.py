@@ -8,7 +8,7 @@ import time
 import uuid
 from typing import Callable
 
-from .io.case import CaseError
+from .io.case_schema import CaseError
 from .io.outputs import one_line
 
 #: seconds a dask sweep waits with no worker before it gives up (--worker-timeout)

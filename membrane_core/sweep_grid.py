@@ -7,7 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Iterable, Mapping, Sequence
 
-from .io.case import CaseError, parse_value
+from .io.case_schema import CaseError
+from .io.case import parse_value
 from .sweep_store import _cell
 
 MAX_POINTS = 1_000_000

@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from .io.case import CaseError, CaseText
+from .io.case_schema import CaseError
+from .io.case import CaseText
 from .io.outputs import one_line
 
 STATUS_COLUMNS = ("status", "reason")

@@ -5,7 +5,8 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .io.case import CaseError, CaseText, load_case
+from .io.case_schema import CaseError
+from .io.case import CaseText, load_case
 from .sweep_store import _cell, _format_rows, read_csv
 
 VPP_COLUMNS = ("aws", "heel_deg", "awa_deg", "CL", "CD", "CD_viscous", "CD_total", "CX", "CX_total", "CY", "CH",

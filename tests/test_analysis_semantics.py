@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from membrane_core.analysis import solve, solve_rigid
-from membrane_core.io.case import CaseError, load_case
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case import load_case
 
 
 def test_reported_aeroelastic_number_is_ed_over_q_c():

@@ -10,7 +10,9 @@ import scipy.sparse as sp
 from finite_differences import fd_jacobian
 from membrane_core import load_case
 from membrane_core.analysis import solve
-from membrane_core.io.case import CaseError, CaseText, build_mesh
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import CaseText
 from membrane_core.structure.beams import beam_terms
 from membrane_core.structure.cables import cable_response, sliding_bars, sliding_blocks
 from membrane_core.structure.membrane import SparsePattern, element_dofs

@@ -7,7 +7,8 @@ Bernoulli beam under a uniform load, w_mid = 5 p L^4 / (384 B) (B per unit width
 import numpy as np
 import pytest
 
-from membrane_core.io.case import ReinforcementSpec, RestraintSpec, SolverSpec, parse_case
+from membrane_core.io.case_schema import ReinforcementSpec, RestraintSpec, SolverSpec
+from membrane_core.io.case import parse_case
 from membrane_core.io.mesh import planform
 from membrane_core.solve.structural import solve_structure
 from membrane_core.structure.bending import bending_energy, bending_forces, make_bending, recovered_hessian
@@ -133,7 +134,8 @@ def test_a_patch_without_factor_or_bending_is_refused_in_one_line():
 def test_the_built_in_mainsail_carries_its_cloth_bending():
     # [material] bending = 10 N m reaches the structural model of the case (a merge once
     # dropped it, and the mainsail's forces drifted with the mesh again: docs/convergence.md)
-    from membrane_core.io.case import build_mesh, load_case
+    from membrane_core.io.case_mesh import build_mesh
+    from membrane_core.io.case import load_case
     from membrane_core.structure.from_case import build_structure
     case = load_case("mainsail")
     model = build_structure(case, build_mesh(case))

@@ -16,7 +16,8 @@ import pytest
 from membrane_core.aero import lattice as lattice_mod
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for, rig_for, solve_rigid
-from membrane_core.io.case import build_mesh, load_case
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import load_case
 from membrane_core.io.mesh import mirrored
 
 COARSE = ["mesh.divisions=[6]"]

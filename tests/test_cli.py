@@ -174,7 +174,7 @@ def test_an_aeroelastic_number_override_replaces_the_case_stiffness():
 
 
 def test_two_stiffnesses_in_one_file_are_refused(tmp_path):
-    from membrane_core.io.case import CaseError
+    from membrane_core.io.case_schema import CaseError
 
     text = (Path(__file__).resolve().parents[1] / "membrane_core" / "cases" / "hang-glider.toml").read_text()
     f = tmp_path / "both.toml"

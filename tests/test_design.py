@@ -6,7 +6,9 @@ import pytest
 
 from membrane_core import load_case
 from membrane_core.analysis import solve
-from membrane_core.io.case import CaseError, CaseText, build_mesh
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import CaseText
 from membrane_core.io.design import mean_line, planform_coordinates, planform_corners, stripe_values
 from membrane_core.io.sections import sections
 

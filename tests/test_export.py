@@ -3,7 +3,7 @@ import meshio
 import numpy as np
 import pytest
 
-from membrane_core.io.case import RestraintSpec, SolverSpec
+from membrane_core.io.case_schema import RestraintSpec, SolverSpec
 from membrane_core.io.export import (DISPLACEMENT, PRESSURE_JUMP, PRINCIPAL_DIRECTION, PRINCIPAL_STRESS, STRAIN,
                                   WRINKLE_STATE, result_fields, split_fields, write_result_vtu, write_vtu)
 from membrane_core.structure.materials import SLACK, TAUT, Isotropic

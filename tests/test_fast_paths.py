@@ -11,7 +11,8 @@ from membrane_core import analysis
 
 from membrane_core.aero import lattice as lattice_mod
 from membrane_core.aero import vlm
-from membrane_core.io.case import build_mesh, load_case
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import load_case
 
 
 def loop_map(mesh, flow, on_plane, te_sides, shift):

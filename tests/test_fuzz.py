@@ -36,7 +36,7 @@ from hypothesis import strategies as st
 
 from membrane_core.aero import lattice as lattice_mod
 from membrane_core.aero import vlm
-from membrane_core.io.case import CaseError
+from membrane_core.io.case_schema import CaseError
 from membrane_core.cli import main
 from membrane_core.aero.flow import wing_onset
 from membrane_core.io.mesh import MeshError, validate

@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from membrane_core.io.case import CaseError, load_case
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case import load_case
 from membrane_core.cli import main
 
 SQUARE = """
@@ -116,7 +117,7 @@ def test_selector_points_far_from_the_mesh_are_refused(capsys, spec, words):
 
 
 def test_a_far_point_may_be_allowed_with_tol():
-    from membrane_core.io.case import build_mesh
+    from membrane_core.io.case_mesh import build_mesh
     mesh = build_mesh(load_case("arrow-wing", ["sets.far={ nearest = [3, 0, 0], tol = 2 }"]))
     assert len(mesh.node_sets["far"]) == 1
 
@@ -219,9 +220,9 @@ def test_reference_chord_of_a_mesh_file(tmp_path, capsys):
     out = tmp_path / "r.json"
     assert main(["solve", case_file(tmp_path, text), "--rigid", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["reference_chord"] == pytest.approx(1.0)
-    from membrane_core.io.case import reference_values
+    from membrane_core.io.case_mesh import reference_values
     case = load_case(case_file(tmp_path, '[mesh]\nfile = "w.vtu"\n[aero]\ntrailing_edge = "nope"\n', "b.toml"))
-    from membrane_core.io.case import build_mesh
+    from membrane_core.io.case_mesh import build_mesh
     with pytest.raises(CaseError, match="give \\[aero\\] reference_chord"):
         reference_values(case, build_mesh(case))
 

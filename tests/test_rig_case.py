@@ -8,7 +8,9 @@ import pytest
 
 from membrane_core import load_case
 from membrane_core.analysis import build_aeroelastic, solve
-from membrane_core.io.case import CaseError, CaseText, build_mesh
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import CaseText
 from membrane_core.io.rig import with_sails
 from membrane_core.io.rigmesh import sail_ranges
 

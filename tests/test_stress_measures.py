@@ -8,7 +8,7 @@ singularity (it grows as the mesh refines) while an area percentile settles.
 import numpy as np
 import pytest
 
-from membrane_core.io.case import RestraintSpec, SolverSpec
+from membrane_core.io.case_schema import RestraintSpec, SolverSpec
 from membrane_core.structure.materials import Isotropic
 from membrane_core.io.mesh import planform
 from membrane_core.structure.equilibrium import area_percentile, stress_measures

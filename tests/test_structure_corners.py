@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from membrane_core.io.case import ReinforcementSpec, RestraintSpec, SolverSpec, parse_case
+from membrane_core.io.case_schema import ReinforcementSpec, RestraintSpec, SolverSpec
+from membrane_core.io.case import parse_case
 from membrane_core.structure.materials import Isotropic
 from membrane_core.io.mesh import planform
 from membrane_core.structure.model import StructureError, build_model, nodes_within, reinforcement_factors

@@ -3,7 +3,7 @@ from deep inside, and a singular solve names the mode that is loose."""
 import numpy as np
 import pytest
 
-from membrane_core.io.case import CableSpec, MaterialSpec, RestraintSpec
+from membrane_core.io.case_schema import CableSpec, MaterialSpec, RestraintSpec
 from membrane_core.structure.materials import Isotropic, MaterialError, Orthotropic
 from membrane_core.io.mesh import planform
 from membrane_core.structure.model import StructureError, build_model, material_from_spec

@@ -8,7 +8,9 @@ import pytest
 from scipy.optimize import brentq
 
 from membrane_core.structure.cables import make_cables
-from membrane_core.io.case import CableSpec, RestraintSpec, SolverSpec, build_mesh, parse_case
+from membrane_core.io.case_schema import CableSpec, RestraintSpec, SolverSpec
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import parse_case
 from membrane_core.structure.materials import Isotropic
 from membrane_core.structure.membrane import SparsePattern, element_dofs
 from membrane_core.io.mesh import Mesh, planform

@@ -5,7 +5,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from scipy.spatial import Delaunay
 
-from membrane_core.io.case import RestraintSpec, SolverSpec
+from membrane_core.io.case_schema import RestraintSpec, SolverSpec
 from membrane_core.structure.materials import WRINKLED, Isotropic, element_material
 from membrane_core.structure.membrane import membrane_response, reference_geometry
 from membrane_core.io.mesh import planform, validate

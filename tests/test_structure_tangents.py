@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from membrane_core.structure.cables import cable_response, make_cables
-from membrane_core.io.case import RestraintSpec
+from membrane_core.io.case_schema import RestraintSpec
 from membrane_core.structure.loads import pressure_forces
 from membrane_core.structure.materials import (SLACK, TAUT, WRINKLED, Isotropic, Orthotropic, element_material,
                                      stress_and_tangent)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from membrane_core.io.case import CaseError
+from membrane_core.io.case_schema import CaseError
 from membrane_core.sweep import grid_points, main, parse_grid, run_sweep, write_vpp_table
 
 CASE = "triangular-sail"
@@ -465,7 +465,8 @@ def test_mesh_files_travel_with_the_tasks_and_are_part_of_the_header(tmp_path, m
     """A worker without the case's mesh file solves the shipped bytes; --resume refuses
     a sweep whose mesh file changed since."""
     meshio = pytest.importorskip("meshio")
-    from membrane_core.io.case import CaseText, build_mesh, load_case
+    from membrane_core.io.case_mesh import build_mesh
+    from membrane_core.io.case import CaseText, load_case
     from membrane_core.io.mesh import planform
     from membrane_core.sweep import solve_point
     m = planform([[0, 0, 0], [1, 0, 0], [1, 2, 0], [0, 2, 0]], [3, 4])

@@ -12,7 +12,7 @@ from membrane_core import load_case
 from membrane_core.aero import viscous
 from membrane_core.aero.flow import wing_axes
 from membrane_core.analysis import solve
-from membrane_core.io.case import CaseError
+from membrane_core.io.case_schema import CaseError
 
 
 def test_strip_integral_matches_a_hand_computation():

@@ -7,7 +7,8 @@ import pytest
 from membrane_core.aero import lattice as lattice_mod
 from membrane_core.aero import vlm
 from membrane_core.analysis import solve_rigid
-from membrane_core.io.case import CaseError, load_case
+from membrane_core.io.case_schema import CaseError
+from membrane_core.io.case import load_case
 from membrane_core.aero.flow import UniformOnset, wing_axes, wing_onset
 from membrane_core.io.mesh import Mesh, MeshError, loft, mirrored, planform, validate
 

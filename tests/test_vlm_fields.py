@@ -14,7 +14,8 @@ import numpy as np
 from membrane_core.aero import lattice as lattice_mod
 from membrane_core.aero import vlm
 from membrane_core.analysis import onset_for
-from membrane_core.io.case import build_mesh, load_case
+from membrane_core.io.case_mesh import build_mesh
+from membrane_core.io.case import load_case
 
 
 def test_areas_normals_and_pressure_jump_of_a_flat_wing_away_from_the_origin():

@@ -7,7 +7,7 @@ import pytest
 from membrane_core import load_case
 from membrane_core.analysis import build_mesh, lattice_for, onset_for, solve
 from membrane_core.aero import vlm
-from membrane_core.io.case import CaseError
+from membrane_core.io.case_schema import CaseError
 from membrane_core.solve import wake_relax
 
 

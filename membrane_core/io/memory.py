@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from .case import Case, CaseError, MeshSpec
+from .case_schema import Case, CaseError, MeshSpec
 
 #: bytes of a solve: a fixed part (interpreter, numba, meshio) plus dense element-by-element
 #: matrices (influence coefficients and their shape derivatives, the coupled tangent);

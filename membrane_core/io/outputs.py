@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .case import CaseError
+from .case_schema import CaseError
 
 
 def one_line(exc: BaseException) -> str:

@@ -19,7 +19,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from .case import Case, CaseError, MeshSpec, _unknown, parse_case
+from .case_parse import parse_sail_case, unknown_key
+from .case_schema import Case, CaseError, MeshSpec
 
 #: keys of a [[sail]] table: its own version-1 tables plus a few [aero] keys
 SAIL_KEYS = {"name", "description", "trailing_edge", "reference_area", "reference_chord",
@@ -41,14 +42,14 @@ def parse_rig(data: Mapping[str, Any], source: str, base_dir: Path | None) -> Ca
             if k in SAIL_KEYS:
                 raise CaseError(f"{source}: [{k}] at the top level of a version-2 case; in version 2 each sail "
                                 f"has its own: write it as [sail.{k}] (or [[sail.{k}]]) under its [[sail]]")
-            raise _unknown(source, "the top level", k, RIG_KEYS)
+            raise unknown_key(source, "the top level", k, RIG_KEYS)
     aero = dict(data.get("aero", {})) if isinstance(data.get("aero", {}), dict) else data.get("aero")
     if isinstance(aero, dict) and "trailing_edge" in aero:
         raise CaseError(f"{source}: [aero] trailing_edge in a version-2 case; each sail names its own: "
                         "give trailing_edge = \"...\" in its [[sail]] table")
     shared = {k: copy.deepcopy(v) for k, v in data.items() if k not in ("sail", "version")}
     # the shared tables alone, checked once, so that their messages do not name a sail
-    base = parse_case({**shared, "mesh": _PLACEHOLDER_MESH}, source=source, base_dir=base_dir)
+    base = parse_sail_case({**shared, "mesh": _PLACEHOLDER_MESH}, source=source, base_dir=base_dir)
     sails_raw = data.get("sail")
     if isinstance(sails_raw, dict):
         raise CaseError(f"{source}: write [[sail]] (an array of tables, one per sail), not [sail]")
@@ -85,7 +86,7 @@ def _parse_sail(raw: Mapping, name: str, i: int, shared: Mapping, source: str, b
     where = f"{source}: [[sail]] {i} ({name!r})"
     for k in raw:
         if k not in SAIL_KEYS:
-            raise _unknown(source, f"[[sail]] {i} ({name!r})", k, SAIL_KEYS)
+            raise unknown_key(source, f"[[sail]] {i} ({name!r})", k, SAIL_KEYS)
     if "mesh" not in raw:
         raise CaseError(f"{where}: needs [sail.mesh] (generator with corners, or file)")
     mat = raw.get("material", {})
@@ -106,7 +107,7 @@ def _parse_sail(raw: Mapping, name: str, i: int, shared: Mapping, source: str, b
     for k in ("mesh", "sets", "material", "restraint", "cable", "reinforcement"):
         if k in raw:
             v1[k] = copy.deepcopy(raw[k])
-    return parse_case(v1, source=where, base_dir=base_dir)
+    return parse_sail_case(v1, source=where, base_dir=base_dir)
 
 
 def _check_foreign_sets(sail: Case, names: list[str], source: str) -> None:

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .case import Case, build_mesh, reference_values
+from .case_schema import Case
 from .memory import check_memory
 from .mesh import Mesh
 from .rig import RIG_TRAILING_EDGE
+from .single_mesh import single_mesh, single_reference
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,7 @@ class SailRange:
 
 def rig_mesh(case: Case) -> Mesh:
     """The rig's combined mesh (each sail built and checked as its own case first)."""
-    meshes = [build_mesh(sail) for sail in case.sails]
+    meshes = [single_mesh(sail) for sail in case.sails]
     check_memory(case, sum(m.n_elements for m in meshes))
     nodes, triangles, sets, te = [], [], {}, []
     offset = 0
@@ -81,7 +82,7 @@ def sail_mesh(mesh: Mesh, r: SailRange) -> Mesh:
 def rig_reference(case: Case, mesh: Mesh) -> tuple[float, float]:
     """(area m^2, chord m) of a rig: [aero] reference_area / reference_chord when given,
     else the sum of the sails' own reference areas and the largest sail chord."""
-    per_sail = [reference_values(sail, sail_mesh(mesh, r)) for sail, r in zip(case.sails, sail_ranges(case, mesh))]
+    per_sail = [single_reference(sail, sail_mesh(mesh, r)) for sail, r in zip(case.sails, sail_ranges(case, mesh))]
     area = case.aero.reference_area or sum(a for a, _ in per_sail)
     chord = case.aero.reference_chord or max(c for _, c in per_sail)
     return float(area), float(chord)

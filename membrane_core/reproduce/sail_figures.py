@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import solve, solve_rigid
-from ..io.case import Case, load_case
+from ..io.case_schema import Case
+from ..io.case import load_case
 from .common import LATTICE, PAPER_SAIL, Q_CASE, Settings, _plt, _save, fit_order, local_orders
 
 # ----------------------------------------------------------------------------- Figs 2-4

@@ -10,7 +10,8 @@ import numpy as np
 from ..solve import coupled
 from ..solve.aeroelastic import InfluenceCache
 from ..analysis import build_aeroelastic, solve
-from ..io.case import Case, load_case
+from ..io.case_schema import Case
+from ..io.case import load_case
 from .common import LATTICE, Settings, _plt, _save
 
 # ----------------------------------------------------------------------------- small incidence

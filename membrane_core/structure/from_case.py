@@ -2,7 +2,7 @@
 sail (model.build_model with the case's battens and bend) or a rig (rig.py)."""
 from __future__ import annotations
 
-from ..io.case import Case
+from ..io.case_schema import Case
 from ..io.mesh import Mesh
 from .model import StructuralModel, build_model, material_from_spec, with_battens_and_bend
 from .rig import rig_structure

@@ -19,7 +19,7 @@ import numpy as np
 from .beams import Beams, make_beams, no_beams, node_line
 from .bending import Bending, make_bending
 from .cables import Cables, make_cables, sliding_bars
-from ..io.case import Case, CableSpec, MaterialSpec, ReinforcementSpec, RestraintSpec, SolverSpec
+from ..io.case_schema import CableSpec, Case, MaterialSpec, ReinforcementSpec, RestraintSpec, SolverSpec
 from .materials import ElementMaterial, Isotropic, MaterialError, Orthotropic, element_material
 from .membrane import ReferenceGeometry, SparsePattern, element_dofs, reference_geometry
 from ..io.mesh import Mesh, MeshError

@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..io.case import Case
+from ..io.case_schema import Case
 from ..io.rigmesh import sail_mesh, sail_ranges
 from ..io.mesh import Mesh
 from .materials import ElementMaterial
