@@ -291,7 +291,7 @@ def test_vpp_table_from_a_boat_sweep(tmp_path):
 def test_predict_is_the_secant_along_the_last_axis():
     import numpy as np
 
-    from membrane_core.sweep import predict
+    from membrane_core.sweep_point import predict
 
     x0, x1 = np.zeros((3, 3)), np.ones((3, 3))
     assert predict((), 5.0) is None
