@@ -83,12 +83,17 @@ def _table(data: Mapping, name: str, source: str) -> dict[str, Any]:
     raw = data.get(name, {})
     if not isinstance(raw, dict):
         raise CaseError(f"{source}: [{name}] must be a table")
-    schema = TABLE_KEYS[name]
+    return _checked(source, f"[{name}]", raw, TABLE_KEYS[name])
+
+
+def _checked(source: str, where: str, raw: Mapping, schema: Mapping[str, str]) -> dict[str, Any]:
+    """The entries of table `raw` (at `where`), each key known to `schema` and its value of
+    the kind the schema gives."""
     out = {}
     for k, v in raw.items():
         if k not in schema:
-            raise unknown_key(source, f"[{name}]", k, schema)
-        out[k] = _check(source, f"[{name}]", k, schema[k], v)
+            raise unknown_key(source, where, k, schema)
+        out[k] = _check(source, where, k, schema[k], v)
     return out
 
 
@@ -227,11 +232,7 @@ def _orthotropic(mat_t: dict, source: str) -> dict:
     """The checked [material.orthotropic] table. Its moduli need a stated unit: with a
     thickness (m) they are Pa; with units = "N/m" they are stress resultants. A second
     stiffness (E, Ed, aeroelastic_number, nu) beside it would be ignored, so it is refused."""
-    o = dict(mat_t["orthotropic"])
-    for k, v in o.items():
-        if k not in ORTHOTROPIC_KEYS:
-            raise unknown_key(source, "[material.orthotropic]", k, ORTHOTROPIC_KEYS)
-        o[k] = _check(source, "[material.orthotropic]", k, ORTHOTROPIC_KEYS[k], v)
+    o = _checked(source, "[material.orthotropic]", mat_t["orthotropic"], ORTHOTROPIC_KEYS)
     missing = [k for k in ("E1", "E2", "nu12", "G12") if k not in o]
     if missing:
         raise CaseError(f"{source}: [material.orthotropic] needs {', '.join(missing)}")
@@ -274,12 +275,7 @@ def _array(data: Mapping, name: str, source: str) -> list:
 
 
 def _array_entry(data, name, i, entry, source, cls):
-    schema = ARRAY_KEYS[name]
-    out = {}
-    for k, v in entry.items():
-        if k not in schema:
-            raise unknown_key(source, f"[[{name}]] {i}", k, schema)
-        out[k] = _check(source, f"[[{name}]] {i}", k, schema[k], v)
+    out = _checked(source, f"[[{name}]] {i}", entry, ARRAY_KEYS[name])
     for req in ("set",) + {"restraint": ("type",), "reinforcement": ()}.get(name, ("EA",)):
         if req not in out:
             raise CaseError(f"{source}: [[{name}]] {i} needs {req} = ...")
