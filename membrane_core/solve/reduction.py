@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 def _pairs(rows: np.ndarray, cols: np.ndarray, L: sp.csr_matrix | None, R: sp.csr_matrix | None):
     """For input entries (rows[t], cols[t]): every output entry (i, j) with the positions
     in L.data and R.data of its weight L[rows[t], i] R[cols[t], j], as (t, i, j, pl, pr)
-    arrays (L or R None: the identity, position -1)."""
+    arrays (L or R None: the identity, and pl or pr None)."""
     t = np.arange(len(rows))
 
     def expand(index, M):
@@ -187,21 +187,20 @@ _REDUCED: list = []
 _REDUCED_KEPT = 4
 
 
-def _digest(*arrays) -> tuple:
-    return tuple((a.shape, a.dtype.str, hash(np.ascontiguousarray(a).tobytes())) for a in arrays)
-
-
 def patterns_key(model: "AeroelasticModel") -> tuple:
     """What ReducedTangents' patterns depend on: the patterns of the restraint map, of the
-    two structural patterns and of the lattice-node map, and the lattice topology. Models
-    of one case in other flows share it, also when their structures are separate objects
-    (an aeroelastic number makes Ed follow the flow's chord)."""
+    two structural patterns and of the lattice-node map, and the lattice topology, as
+    arrays. Models of one case in other flows share them, also when their structures are
+    separate objects (an aeroelastic number makes Ed follow the flow's chord)."""
     st, lat = model.structure, model.lattice
     T, W = _restraint_map(st), lat.dof_map
     tp, ap = st.tangent_pattern, st.pattern
-    return _digest(T.indptr, T.indices, tp.indptr, tp.indices, ap.indptr, ap.indices, lat.triangles, lat.seg_elem,
-                   lat.seg_nodes, lat.seg_sign, lat.seg_free,
-                   *(() if W is None else (W.indptr, W.indices)))
+    return (T.indptr, T.indices, tp.indptr, tp.indices, ap.indptr, ap.indices, lat.triangles, lat.seg_elem,
+            lat.seg_nodes, lat.seg_sign, lat.seg_free, *(() if W is None else (W.indptr, W.indices)))
+
+
+def _same_key(a: tuple, b: tuple) -> bool:
+    return len(a) == len(b) and all(x is y or (x.shape == y.shape and np.array_equal(x, y)) for x, y in zip(a, b))
 
 
 def reduced_tangents(model: "AeroelasticModel") -> ReducedTangents:
@@ -211,7 +210,7 @@ def reduced_tangents(model: "AeroelasticModel") -> ReducedTangents:
         if other is model:
             return rt
     key = patterns_key(model)
-    like = next((rt for _, other_key, rt in _REDUCED if other_key == key), None)
+    like = next((rt for _, other_key, rt in _REDUCED if _same_key(other_key, key)), None)
     rt = ReducedTangents(model, like)
     _REDUCED.insert(0, (model, key, rt))
     del _REDUCED[_REDUCED_KEPT:]
