@@ -19,8 +19,9 @@ iteration on the mainsail), so a warm re-solve takes a handful of lattice solves
 the structure's nonlinearity. When an outer step does not halve the true residual, or an
 inner solve fails, the caller falls back to plain Newton from the best point. Below a true
 residual of REUSE_BELOW the inner steps precondition GMRES with the last sparse LU made
-instead of factorising their own (LatticeTangent reuse): the shape then moves by
-micrometres per outer iteration.
+instead of factorising their own (LatticeTangent reuse): the shape then moves little per
+step, and GMRES still solves the current tangent (its own LU is made when that takes more
+than LatticeTangent.REUSE_MAXITER iterations).
 """
 from __future__ import annotations
 
@@ -39,7 +40,8 @@ log = logging.getLogger(__name__)
 INNER_FRACTION = 1e-2   # inner solve to this fraction of the current true residual
 OUTER_CONTRACTION = 0.5  # an outer step must at least halve the true residual
 REUSE_BELOW = 3e-3      # below this true residual the inner steps precondition GMRES with the last
-#                         sparse LU made (LatticeTangent reuse): the shape moves by micrometres there
+#                         sparse LU made (LatticeTangent reuse). 3e-3 lets a warm +-1 deg step's first
+#                         outer iteration reuse its first LU (docs/coupled.md "Globalisation")
 
 
 def solve_lagged(true_residual: Callable, structural: Callable, frozen_lattice: Callable, q0: np.ndarray, *,
