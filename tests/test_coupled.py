@@ -8,7 +8,8 @@ from membrane_core.analysis import build_aeroelastic, solve, solve_rigid
 from membrane_core.io.case import load_case
 from membrane_core.aero import vlm
 from membrane_core.solve.aeroelastic import InfluenceCache, aero_solution
-from membrane_core.solve.coupled import aero_jacobian_lattice_part, aero_load_stiffness, solve_coupled
+from membrane_core.solve.aero_tangent import aero_jacobian_lattice_part, aero_load_stiffness
+from membrane_core.solve.coupled import solve_coupled
 from membrane_core.aero.flow import boat_axes
 
 from finite_differences import fd_jacobian

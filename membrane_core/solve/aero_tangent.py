@@ -109,8 +109,7 @@ def aero_load_stiffness(model: "AeroelasticModel", st: StructuralModel, sol: vlm
     """(3n, 3n) N/m: derivative of the mesh nodal lattice loads at frozen loop strengths,
     'follower' (the pressure turning with the element) or 'full' (lattice_load_stiffness),
     taken on the lattice nodes and brought to the mesh as W^T K W."""
-    K = sp.csr_matrix((aero_load_values(model, st, sol, lam, kind), st.pattern.indices, st.pattern.indptr),
-                      shape=(st.pattern.n, st.pattern.n))
+    K = st.pattern.matrix(aero_load_values(model, st, sol, lam, kind))
     W = model.lattice.dof_map
     return K if W is None else (W.T @ K @ W).tocsr()
 

@@ -40,9 +40,8 @@ import scipy.sparse.linalg  # noqa: F401  (sp.linalg.spsolve)
 from ..aero import vlm
 from ..structure.membrane import membrane_response
 from .aeroelastic import AeroelasticModel, InfluenceCache, aero_solution, exact_factors
-from .aero_tangent import (LatticeTangent, aero_jacobian_lattice_part, aero_load_stiffness,  # noqa: F401
-                           aero_load_values, lattice_load_stiffness)
-from .lattice_factors import jacobian_values, lattice_jacobian_factors  # noqa: F401
+from .aero_tangent import LatticeTangent, aero_load_values
+from .lattice_factors import jacobian_values
 from .lagged import solve_lagged
 from .newton import newton
 from .reduction import reduced_tangents

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
-import scipy.sparse as sp
 
 from .beams import beam_terms, bending_moments
 from .bending import bending_forces
@@ -21,6 +20,8 @@ from .model import StructuralModel
 from .restraints import reactions
 
 if TYPE_CHECKING:
+    import scipy.sparse as sp
+
     from ..solve.stability import Stability
 
 
@@ -90,9 +91,7 @@ class InternalForces:
     def tangent(self, membrane_minus: np.ndarray | None = None) -> sp.csr_matrix:
         """The stiffness; membrane_minus (m, 9, 9) N/m is subtracted from the element
         blocks before they are assembled (the pressure's load stiffness)."""
-        pattern = self._parts[0].tangent_pattern
-        return sp.csr_matrix((self.tangent_values(membrane_minus), pattern.indices, pattern.indptr),
-                             shape=(pattern.n, pattern.n))
+        return self._parts[0].tangent_pattern.matrix(self.tangent_values(membrane_minus))
 
     def tangent_values(self, membrane_minus: np.ndarray | None = None) -> np.ndarray:
         """The data of tangent() on the model's tangent_pattern."""

@@ -190,7 +190,11 @@ class SparsePattern:
 
     def assemble(self, blocks: list[np.ndarray]) -> sp.csr_matrix:
         """blocks: list of (m_g, k_g, k_g) element matrices in the order of from_blocks."""
-        return sp.csr_matrix((self.values(blocks), self.indices, self.indptr), shape=(self.n, self.n))
+        return self.matrix(self.values(blocks))
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The (n, n) CSR matrix of this pattern with the data array (nnz,) of values()."""
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
     def values(self, blocks: list[np.ndarray]) -> np.ndarray:
         """The data array (nnz,) of assemble(blocks), in the order of `indices`."""
