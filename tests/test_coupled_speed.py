@@ -540,3 +540,21 @@ def test_fixed_product_of_random_maps_is_the_sparse_product():
     got2 = P.reweighted([(L2, R2), (None, R2[:15])])(vals, vals)
     want2 = L2.T @ X @ R2 + X2 @ R2[:15]
     assert abs(got2 - want2).max() <= 1e-13 * abs(want2).max()
+
+
+def test_sparse_lu_keys_that_collide_still_factor_each_matrix(monkeypatch):
+    # the kept ordering carries a map of where the permuted matrix's entries sit; two
+    # patterns under one key (a hash collision, forced here) must each be factorised as
+    # themselves, not through the other's map
+    import scipy.sparse as sp
+
+    from membrane_core.solve import sparse_lu
+    monkeypatch.setattr(sparse_lu, "_ORDERINGS", type(sparse_lu._ORDERINGS)())
+    monkeypatch.setattr(sparse_lu, "_key", lambda A: "one key")
+    rng = np.random.default_rng(4)
+    b = rng.standard_normal(120)
+    for seed in (1, 2, 1):
+        A = sp.random(120, 120, density=0.03, random_state=seed, format="csr")
+        A = (A + A.T + sp.diags(rng.uniform(4.0, 8.0, 120))).tocsr()
+        x = sparse_lu.factor(A).solve(b)
+        np.testing.assert_allclose(A @ x, b, rtol=0, atol=1e-12 * np.abs(b).max())

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 _OPTIONS = dict(diag_pivot_thresh=0.01, options={"SymmetricMode": True})
-_ORDERINGS: OrderedDict = OrderedDict()   # pattern key -> ordering p (A[p][:, p] is factorised)
+_ORDERINGS: OrderedDict = OrderedDict()   # pattern key -> (p, gather, indices, indptr, A's indptr, indices)
 _KEEP = 16                                # patterns remembered (a rig and its coarse meshes)
 
 
@@ -57,14 +57,15 @@ def factor(A, single: bool = False) -> TangentLU:
         A = A.sorted_indices()
     key = _key(A)
     hit = _ORDERINGS.get(key)
-    if hit is None:
-        hit = _ordering(A)
+    # the pattern itself is compared on a hit: a hash collision would gather the wrong entries
+    if hit is None or not (np.array_equal(hit[4], A.indptr) and np.array_equal(hit[5], A.indices)):
+        hit = (*_ordering(A), A.indptr.copy(), A.indices.copy())
         _ORDERINGS[key] = hit
         if len(_ORDERINGS) > _KEEP:
             _ORDERINGS.popitem(last=False)
     else:
         _ORDERINGS.move_to_end(key)
-    p, gather, indices, indptr = hit
+    p, gather, indices, indptr = hit[:4]
     dtype = np.float32 if single else np.float64
     M = sp.csc_matrix((A.data[gather].astype(dtype), indices, indptr), shape=A.shape)
     return TangentLU(spla.splu(M, permc_spec="NATURAL", **_OPTIONS), p, dtype)
