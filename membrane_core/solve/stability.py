@@ -145,7 +145,7 @@ def _assess(K) -> Stability:
         solve, det_sign = woodbury
         op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     elif sp.issparse(K):
-        A = (K - shift * sp.identity(n, format="csc")).tocsc()
+        A = (K - shift * sp.identity(n, format="csr")).tocsr()     # sparse_lu.factor takes CSR
         found = _single_sparse(A, scale, shift) if n >= SINGLE_SPARSE_MIN_DOFS else None
         if found is not None:
             return found
@@ -208,7 +208,7 @@ def _single(J: np.ndarray) -> Stability | None:
     return _single_verdict(op, n, det_sign, scale, shift)
 
 
-def _single_sparse(A: sp.csc_matrix, scale: float, shift: float) -> Stability | None:
+def _single_sparse(A: sp.csr_matrix, scale: float, shift: float) -> Stability | None:
     """The test with a single-precision sparse LU of A = K - shift I, by the rule of
     _single_verdict; None also when A does not factor in single precision."""
     n = A.shape[0]
